@@ -1,0 +1,54 @@
+# ntzcb-sil: two commands on a fresh clone: `make demo` and `make test`.
+SHELL := /bin/bash
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
+export PYTHONDONTWRITEBYTECODE :=
+
+STAMP_DEPS := $(VENV)/.stamp-deps
+STAMP_MSGS := $(VENV)/.stamp-msgs
+STAMP_AMENT := $(VENV)/.stamp-ament
+MSG_SRCS := $(wildcard msgs_config/msg/*.msg msgs_config/srv/*.srv msgs_config/config/*.yaml msgs_config/scenarios/*.yaml) msgs_config/CMakeLists.txt msgs_config/package.xml
+
+.PHONY: setup demo test lint typecheck pytest bench paper clean lock check-env
+
+setup: $(STAMP_AMENT)
+
+check-env:
+	@PYTHON=$(PYTHON) bash tools/check_env.sh
+
+$(STAMP_DEPS): requirements.lock pyproject.toml | check-env
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements.lock
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@touch $@
+
+$(STAMP_MSGS): $(STAMP_DEPS) $(MSG_SRCS) tools/build_interfaces.py
+	$(PY) tools/build_interfaces.py
+	@touch $@
+
+$(STAMP_AMENT): $(STAMP_MSGS) tools/install_ament.py ntzcb_sim_node/setup.cfg amb_controller_node/setup.cfg ntzcb_sim_node/package.xml amb_controller_node/package.xml
+	$(PY) tools/install_ament.py
+	@touch $@
+
+demo: setup
+	$(VENV)/bin/ntzcb-sil demo
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/mypy
+
+test: lint
+	$(PY) -m pytest -q tests
+
+bench: setup
+	$(VENV)/bin/ntzcb-sil bench
+
+lock:
+	$(PY) -m pip install -q -r requirements.in
+	(echo "# Full pinned environment (pip freeze of requirements.in). Regenerate: make lock"; $(PY) -m pip freeze --all --exclude-editable | grep -vE '^(-e|pip==)') > requirements.lock
+
+clean:
+	rm -rf $(VENV) build

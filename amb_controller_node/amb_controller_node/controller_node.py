@@ -1,0 +1,116 @@
+"""Controller node: a thin rclpy adapter over :class:`~amb_controller_node.loop.ControllerLoop`.
+
+Subscribes ``/sensors/displacement``; for each sample publishes one ``/amb/command`` (stamped with the
+sample's simulation time, ``seq`` = the sample's ``seq``). Controls the right AMB always and the left AMB
+until a left-AMB failure event takes effect. Subscribes ``/events`` for failures and controller stalls.
+
+At start it computes the stability of the sampled-data loop at ``controller.rate_hz`` and
+``sim.delay_samples`` for both supports (levitated, NTZCB) and refuses to run (exit code 2) if either is
+unstable, printing the growth rate and the minimum stable rate, unless ``controller.force`` is true.
+The PID gains ``controller.kp/ki/kd/tau_d`` can be changed while running (``ros2 param set``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+from ntzcb_sim_node.config import ConfigError, RunConfig
+from ntzcb_sim_node.loop import controller_offsets, initial_support
+from ntzcb_sim_node.ros_util import (
+    EVENT_QOS,
+    LOOP_QOS,
+    TOPIC_COMMAND,
+    TOPIC_EVENTS,
+    TOPIC_SENSORS,
+    load_config,
+    run_node,
+)
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from msgs_config.msg import CoilCurrentCommand, FailureEvent, RotorDisplacement
+
+from .loop import ControllerLoop
+from .stability import StabilityReport, check_stability
+
+CONTROLLER_PREFIXES = ("rotor.", "amb.", "ntzcb.", "sensor.", "sim.", "controller.")
+
+
+class ControllerNode(Node):
+    def __init__(self, context: Context | None = None, overrides: list[Parameter] | None = None,
+                 name: str = "controller") -> None:
+        super().__init__(name, context=context, parameter_overrides=overrides or [])
+        self.cfg: RunConfig = load_config(self, CONTROLLER_PREFIXES)
+        self.report: StabilityReport = check_stability(self.cfg.plant, self.cfg.pid, self.cfg.sim.delay_samples)
+        if not self.report.stable:
+            msg = self.report.message()
+            if not self.cfg.controller.force:
+                raise ConfigError("controller.rate_hz", self.cfg.pid.rate_hz,
+                                  f"{msg}; set controller.force:=true to run anyway", f"node '{name}'")
+            self.get_logger().warning(f"{msg} (running anyway: controller.force)")
+        else:
+            self.get_logger().info(self.report.message())
+        self.core = ControllerLoop(self.cfg.pid, controller_offsets(self.cfg),
+                                   left_active=initial_support(self.cfg).left_amb)
+        self.pub = self.create_publisher(CoilCurrentCommand, TOPIC_COMMAND, LOOP_QOS)
+        self.create_subscription(RotorDisplacement, TOPIC_SENSORS, self._on_sample, LOOP_QOS)
+        self.create_subscription(FailureEvent, TOPIC_EVENTS, self._on_event, EVENT_QOS)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._cmd = CoilCurrentCommand()
+        self._cmd.right_active = True
+        self.bad_samples = 0
+
+    def _on_event(self, msg: FailureEvent) -> None:
+        if msg.source != "plant":
+            self.core.add_event(msg.kind, msg.target, msg.t_apply, msg.duration)
+
+    def _on_sample(self, msg: RotorDisplacement) -> None:
+        y = (msg.xb, msg.yb, msg.xs, msg.ys)
+        try:
+            u = self.core.on_sample(msg.seq, y, msg.valid)
+        except ValueError as e:  # non-finite reading: no command; the plant's watchdog / hold applies
+            self.bad_samples += 1
+            if self.bad_samples <= 5:
+                self.get_logger().error(f"sample {msg.seq}: {e}")
+            return
+        if u is None:
+            return
+        c = self._cmd
+        c.header.stamp = msg.header.stamp
+        c.seq = msg.seq
+        c.i_xb, c.i_yb, c.i_xa, c.i_ya = u.tolist()
+        c.left_active = self.core.left_active
+        self.pub.publish(c)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        gains: dict[str, Any] = {}
+        for p in params:
+            if p.name in ("controller.kp", "controller.ki", "controller.kd", "controller.tau_d"):
+                v = p.value
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+                    return SetParametersResult(successful=False, reason=f"{p.name} must be a finite number")
+                gains[p.name.split(".", 1)[1]] = float(v)
+        if not gains:
+            return SetParametersResult(successful=True)
+        try:
+            new = replace(self.core.pid.params, **gains)
+        except ValueError as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        report = check_stability(self.cfg.plant, new, self.cfg.sim.delay_samples)
+        if not report.stable and not self.cfg.controller.force:
+            return SetParametersResult(successful=False, reason=report.message())
+        self.core.retune(new)
+        self.get_logger().info(f"gains changed: {gains}")
+        return SetParametersResult(successful=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(lambda ctx: ControllerNode(ctx), argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,51 @@
+"""Pre-run stability check of the digital loop (rate, delay) for both supports, from the linear analysis."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from ntzcb_sim_node.linear import growth_rates, min_stable_rate
+from ntzcb_sim_node.params import PlantParams
+from ntzcb_sim_node.state import Support
+
+from .pid import PidParams
+
+# Modes growing slower than this [1/s] are ignored: the paper's integrator leaves the engaged ks = 1e3
+# pedestal mode marginally unstable (~5e-5 1/s, also in the continuous loop), irrelevant over a run.
+GROWTH_TOL = 1.0
+SUPPORTS = {"levitated": Support.levitated(), "ntzcb": Support.ntzcb()}
+
+
+@dataclass(frozen=True)
+class StabilityReport:
+    rate_hz: float
+    delay_samples: int
+    growth: dict[str, float]  # largest continuous-equivalent growth rate Re(ln z / T) per support [1/s]
+    min_rate_hz: dict[str, float]  # lowest stable rate per support [Hz] (computed when unstable)
+
+    @property
+    def stable(self) -> bool:
+        return all(g <= GROWTH_TOL for g in self.growth.values())
+
+    def message(self) -> str:
+        parts = []
+        for name, g in self.growth.items():
+            state = "stable" if g <= GROWTH_TOL else "UNSTABLE"
+            extra = f", needs >= {self.min_rate_hz[name]:.0f} Hz" if name in self.min_rate_hz else ""
+            parts.append(f"{name}: {state} (largest growth rate {g:+.3g} 1/s{extra})")
+        return (f"closed loop at {self.rate_hz:g} Hz with {self.delay_samples} sample(s) delay: "
+                + "; ".join(parts))
+
+
+def check_stability(plant: PlantParams, pid: PidParams, delay_samples: int) -> StabilityReport:
+    growth: dict[str, float] = {}
+    min_rate: dict[str, float] = {}
+    for name, support in SUPPORTS.items():
+        s = growth_rates(plant, support, pid, delay_samples)
+        g = float(np.max(s.real)) if s.size else -math.inf
+        growth[name] = g
+        if g > GROWTH_TOL:
+            min_rate[name] = min_stable_rate(plant, support, replace(pid), delay_samples, growth_tol=GROWTH_TOL)
+    return StabilityReport(pid.rate_hz, delay_samples, growth, min_rate)

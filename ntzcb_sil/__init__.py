@@ -1,0 +1,1 @@
+"""ntzcb-sil: orchestration (scenarios, the `ntzcb-sil` command, recording and reports)."""

@@ -1,0 +1,246 @@
+"""``ntzcb-sil run``: start the graph (separate processes, or composed in one executor), record, summarise.
+
+Cross-process (default): the plant, controller and failure injector run as their ``lib/<pkg>/<exe>``
+executables (what ``ros2 run`` starts) with one generated ``--params-file``; the recorder runs in this
+process. In-process (``--in-process``): the same node classes share one context and one executor here.
+The run ends when the plant reports ``run_complete`` (its duration) or a terminal event, on SIGINT or
+SIGTERM (the bag is still closed cleanly), or when a peer process dies.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import rclpy
+import yaml
+from ament_index_python.packages import get_package_prefix
+from ntzcb_sim_node.config import RunConfig, Value, nested
+from ntzcb_sim_node.ros_env import apply_ros_env_defaults
+from ntzcb_sim_node.ros_util import make_executor
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from .recorder import BagRecorder, RecorderNode, RecordStats
+
+EXECUTABLES = (("ntzcb_sim_node", "plant"), ("amb_controller_node", "controller"),
+               ("ntzcb_sim_node", "failure_injector"))
+
+
+class RunError(RuntimeError):
+    """The run could not complete (a peer died, a timeout, lost data)."""
+
+
+@dataclass
+class RunResult:
+    bag: Path | None
+    summary: dict[str, Any]
+    stats: RecordStats | None
+    logs: dict[str, str] = field(default_factory=dict)
+    interrupted: bool = False
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def project_version() -> str:
+    root = Path(__file__).resolve().parent.parent
+    try:
+        rev = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty"], capture_output=True,
+                             text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.TimeoutExpired):
+        rev = ""
+    return rev or "unknown"
+
+
+def params_file_text(flat: dict[str, Value]) -> str:
+    values = {k: v for k, v in flat.items() if v != []}
+    return yaml.safe_dump({"/**": {"ros__parameters": nested(values)}}, sort_keys=True)
+
+
+def overrides(flat: dict[str, Value], prefixes: tuple[str, ...]) -> list[Parameter]:
+    return [Parameter(k, value=v) for k, v in flat.items() if k.startswith(prefixes) and v != []]
+
+
+class _Stop:
+    """SIGINT/SIGTERM set a flag; the run loop then ends and closes everything."""
+
+    def __init__(self) -> None:
+        self.signum = 0
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _Stop:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            self._old[s] = signal.signal(s, self._handler)
+        return self
+
+    def _handler(self, signum: int, _frame: Any) -> None:
+        self.signum = signum
+
+    def __exit__(self, *exc: object) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool = False, storage: str = "mcap",
+              wall_timeout: float | None = None, quiet: bool = False) -> RunResult:
+    """Run one scenario configuration; record to ``bag`` (None: no bag). Returns the result."""
+    apply_ros_env_defaults()
+    flat = dict(cfg.flat)
+    flat["sim.min_subscribers"] = 2 if bag is not None else 1
+    if cfg.sim.duration <= 0 and wall_timeout is None:
+        wall_timeout = None  # runs until SIGINT
+    meta = {"scenario": scenario, "version": project_version(), "time_mode": cfg.sim.time_mode,
+            "rate_hz": str(cfg.pid.rate_hz), "in_process": str(in_process),
+            "parameters": json.dumps(flat, sort_keys=True), "failures": json.dumps(cfg.failures()),
+            "seed": str(cfg.plant.sensor.seed)}
+    tmp = Path(tempfile.mkdtemp(prefix="ntzcb-run-"))
+    params_path = tmp / "params.yaml"
+    params_path.write_text(params_file_text(flat))
+    recorder = BagRecorder(bag, storage) if bag is not None else None
+    if recorder is not None:
+        for k, v in meta.items():
+            recorder.set_metadata(k, v)
+    context = Context()
+    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    nodes: list[Node] = []
+    result = RunResult(bag, {}, recorder.stats if recorder else None)
+    try:
+        with _Stop() as stop:
+            executor = make_executor(context)
+            rec_node = RecorderNode(recorder, context=context) if recorder is not None else None
+            if rec_node is not None:
+                nodes.append(rec_node)
+            plant: Any = None
+            if in_process:
+                from amb_controller_node.controller_node import CONTROLLER_PREFIXES, ControllerNode
+                from ntzcb_sim_node.failure_injector_node import FailureInjectorNode
+                from ntzcb_sim_node.plant_node import PLANT_PREFIXES, PlantNode
+
+                plant = PlantNode(context, overrides(flat, PLANT_PREFIXES))
+                nodes += [plant, ControllerNode(context, overrides(flat, CONTROLLER_PREFIXES)),
+                          FailureInjectorNode(context, overrides(flat, ("failure.",)))]
+            else:
+                procs = _spawn(params_path, tmp)
+            for n in nodes:
+                executor.add_node(n)
+            t0 = time.monotonic()
+            done_at: float | None = None
+            while True:
+                executor.spin_once(timeout_sec=0.05)
+                if stop.signum:
+                    result.interrupted = True
+                    result.problems.append(f"interrupted by signal {signal.Signals(stop.signum).name}")
+                    break
+                finished = (plant.finished.done() if plant is not None
+                            else (rec_node is not None and rec_node.run_complete is not None))
+                if not in_process and rec_node is None and procs["plant"].poll() is not None:
+                    finished = True
+                if finished and done_at is None:
+                    done_at = time.monotonic()
+                if done_at is not None and _drained(recorder, plant, rec_node, done_at):
+                    break
+                dead = [n for n, p in procs.items() if p.poll() is not None and not (n == "plant" and finished)]
+                if dead:
+                    for _ in range(20):  # collect what is still in flight
+                        executor.spin_once(timeout_sec=0.01)
+                    result.problems.append(f"process '{dead[0]}' exited early with code {procs[dead[0]].returncode}")
+                    break
+                if wall_timeout is not None and time.monotonic() - t0 > wall_timeout:
+                    result.problems.append(f"wall-clock timeout after {wall_timeout:.0f} s")
+                    break
+            if plant is not None and plant.summary:
+                result.summary = dict(plant.summary)
+            elif rec_node is not None and rec_node.run_complete:
+                result.summary = json.loads(rec_node.run_complete)
+    finally:
+        _stop_procs(procs, result)
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)
+        if recorder is not None:
+            recorder.close()
+        result.logs = {p.stem: p.read_text(errors="replace") for p in tmp.glob("*.log")}
+        if bag is not None and bag.exists():
+            shutil.copy(params_path, bag / "params.yaml")
+            for p in tmp.glob("*.log"):
+                shutil.copy(p, bag / p.name)
+        shutil.rmtree(tmp, ignore_errors=True)
+    if recorder is not None and result.summary and not result.interrupted:
+        st = recorder.stats
+        expected = int(result.summary.get("steps", 0))
+        got = st.messages.get("/sensors/displacement", 0)
+        if st.missing or st.out_of_order or got != expected:
+            result.problems.append(f"DATA LOSS: recorded {got} of {expected} sensor samples "
+                                   f"({st.gaps} gap(s), {st.missing} missing, {st.out_of_order} out of order)")
+    if not result.summary and not result.problems:
+        result.problems.append("the plant did not report the end of the run")
+    return result
+
+
+def _drained(recorder: BagRecorder | None, plant: Any, rec_node: RecorderNode | None, done_at: float) -> bool:
+    """After the plant's end, wait (up to 2 s) until the recorder holds every sensor sample."""
+    if recorder is None:
+        return True
+    if time.monotonic() - done_at > 2.0:
+        return True
+    summary = plant.summary if plant is not None else json.loads(rec_node.run_complete or "{}") if rec_node else {}
+    steps = int(summary.get("steps", 0))
+    return recorder.stats.messages.get("/sensors/displacement", 0) >= steps
+
+
+def _spawn(params_path: Path, logdir: Path) -> dict[str, subprocess.Popen[bytes]]:
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    env = dict(os.environ)
+    for pkg, exe in EXECUTABLES:
+        path = Path(get_package_prefix(pkg)) / "lib" / pkg / exe
+        log = open(logdir / f"{exe}.log", "wb")
+        procs[exe] = subprocess.Popen([str(path), "--ros-args", "--params-file", str(params_path)],
+                                      stdout=log, stderr=subprocess.STDOUT, env=env)
+        log.close()
+    return procs
+
+
+def _stop_procs(procs: dict[str, subprocess.Popen[bytes]], result: RunResult) -> None:
+    for p in procs.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + 10.0
+    for name, p in procs.items():
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+            result.problems.append(f"process '{name}' ignored SIGINT and was killed")
+
+
+def default_bag_dir(scenario: str) -> Path:
+    root = Path(os.environ.get("NTZCB_BAG_ROOT", Path.cwd() / "bags"))
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    base = root / f"{scenario}-{stamp}"
+    path, i = base, 1
+    while path.exists():
+        i += 1
+        path = Path(f"{base}-{i}")
+    return path
+
+
+def main_print(result: RunResult, out: Any = sys.stdout) -> None:
+    s = result.summary
+    print(f"steps {s.get('steps')}  simulated {s.get('sim_time', 0):.4f} s  wall {s.get('wall_time', 0):.2f} s  "
+          f"real-time factor {s.get('real_time_factor', 0):.3f}  stopped: {s.get('stopped')}", file=out)

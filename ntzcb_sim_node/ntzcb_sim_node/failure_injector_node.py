@@ -1,0 +1,72 @@
+"""Failure injector node: publishes the scenario's failure schedule and serves ``/inject_failure``.
+
+At start it publishes every scheduled failure (``failure.time``/``failure.kind``/... and the
+``failure.schedule_*`` arrays) on ``/events`` (reliable, transient-local: late joiners get them), then an
+``armed`` event. The plant applies each event at the first sample with ``t_k >= t_apply``, so a schedule
+is deterministic in lockstep. The service ``/inject_failure`` (msgs_config/srv/InjectFailure) validates
+the request, stamps ``t_apply = now + delay`` in simulation time (from ``/clock``) and publishes it; an
+unknown kind or a bad target/value is rejected with the reason. This is a privileged control: anyone on
+the ROS domain can call it (see docs/security in the README).
+"""
+
+from __future__ import annotations
+
+import math
+
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from msgs_config.msg import FailureEvent
+from msgs_config.srv import InjectFailure
+
+from .faults import FailureSpec, check_failure
+from .loop import scheduled_failures
+from .plant_node import event_msg
+from .ros_util import EVENT_QOS, SERVICE_INJECT, TOPIC_EVENTS, load_config, run_node
+
+
+class FailureInjectorNode(Node):
+    def __init__(self, context: Context | None = None, overrides: list[Parameter] | None = None,
+                 name: str = "failure_injector") -> None:
+        ov = list(overrides or [])
+        if not any(p.name == "use_sim_time" for p in ov):
+            ov.append(Parameter("use_sim_time", Parameter.Type.BOOL, True))
+        super().__init__(name, context=context, parameter_overrides=ov)
+        self.cfg = load_config(self, ("failure.",))
+        self.pub = self.create_publisher(FailureEvent, TOPIC_EVENTS, EVENT_QOS)
+        self.create_service(InjectFailure, SERVICE_INJECT, self._on_inject)
+        self.schedule = scheduled_failures(self.cfg)
+        self._next_id = len(self.schedule) + 1
+        for spec in self.schedule:
+            self.pub.publish(event_msg(spec, self.get_clock().now().to_msg()))
+        armed = FailureSpec("armed", "", 0.0, id=0, source="injector",
+                            detail=f"{len(self.schedule)} scheduled failure(s)")
+        self.pub.publish(event_msg(armed, self.get_clock().now().to_msg()))
+        self.get_logger().info(f"armed with {len(self.schedule)} scheduled failure(s)")
+
+    def _on_inject(self, req: InjectFailure.Request, resp: InjectFailure.Response) -> InjectFailure.Response:
+        reason = check_failure(req.kind, req.target, req.duration, req.value)
+        if not reason and (not math.isfinite(req.delay) or req.delay < 0.0):
+            reason = f"delay {req.delay!r} must be finite and >= 0"
+        if reason or req.kind == "armed":
+            resp.accepted, resp.reason = False, reason or "kind 'armed' is reserved"
+            self.get_logger().warning(f"rejected failure request {req.kind!r}: {resp.reason}")
+            return resp
+        now = self.get_clock().now()
+        t_apply = now.nanoseconds * 1e-9 + req.delay
+        spec = FailureSpec(req.kind, req.target, t_apply, req.duration, req.value, id=self._next_id,
+                           source="service", detail="requested via /inject_failure")
+        self._next_id += 1
+        self.pub.publish(event_msg(spec, now.to_msg()))
+        resp.accepted, resp.reason, resp.event_id, resp.t_apply = True, "", spec.id, t_apply
+        self.get_logger().info(f"injected {spec.kind} target={spec.target!r} at t={t_apply:.6f} s")
+        return resp
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(lambda ctx: FailureInjectorNode(ctx), argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

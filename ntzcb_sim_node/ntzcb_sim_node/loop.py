@@ -1,0 +1,178 @@
+"""The plant side of one control sample, and the pure batch closed loop (no ROS).
+
+:class:`PlantLoop` is what the plant node runs per sample: apply the failure events due, sense, filter the
+sensors through the active faults; then, with a command, filter it through the amplifier faults, integrate
+one period and check the numerical safety limits. :func:`run_batch` closes the same loop with the
+controller's :class:`~amb_controller_node.loop.ControllerLoop` in one Python loop, in exactly the order of
+the ROS lockstep path (sample k -> command k -> integrate [k, k+1)), so both give the same bits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import RunConfig
+from .faults import FailureSpec, FaultEngine
+from .plant import DivergenceError, PlantSim
+from .state import Support
+from .statics import bias_currents
+
+PLANT_EVENT_ID0 = 1_000_000
+
+
+def initial_support(cfg: RunConfig) -> Support:
+    return Support.levitated() if cfg.sim.initial_support == "levitated" else Support.ntzcb()
+
+
+def controller_offsets(cfg: RunConfig) -> np.ndarray:
+    """Gravity feed-forward currents of the controller (bias that holds the static state at t = 0)."""
+    if not cfg.controller.gravity_feedforward:
+        return np.zeros(4)
+    return np.asarray(bias_currents(cfg.plant, initial_support(cfg)), dtype=float)
+
+
+def scheduled_failures(cfg: RunConfig) -> list[FailureSpec]:
+    """The configuration's failure schedule, ids from 1 in time order."""
+    return [
+        FailureSpec(e["kind"], e["target"], e["time"], e["duration"], e["value"], id=i, source="schedule")
+        for i, e in enumerate(cfg.failures(), start=1)
+    ]
+
+
+@dataclass
+class Sample:
+    """One sensor sample as the plant publishes it."""
+
+    k: int
+    t: float
+    y: np.ndarray
+    valid: list[bool]
+    events: list[FailureSpec]
+
+
+@dataclass
+class PlantLoop:
+    """Plant + fault engine, stepped one control sample at a time."""
+
+    cfg: RunConfig
+    schedule: bool = True
+    plant: PlantSim = field(init=False)
+    faults: FaultEngine = field(init=False)
+    stopped: str = field(init=False, default="")  # reason the run must end ("" while healthy)
+
+    def __post_init__(self) -> None:
+        cfg = self.cfg
+        rate = cfg.pid.rate_hz
+        self.plant = PlantSim(cfg.plant, rate, initial_support(cfg), cfg.sim.delay_samples, cfg.sim.substeps or None)
+        self.faults = FaultEngine(rate, seed=cfg.plant.sensor.seed)
+        if self.schedule:
+            for spec in scheduled_failures(cfg):
+                self.faults.schedule(spec)
+        self.n_steps = round(cfg.sim.duration * rate) if cfg.sim.duration > 0 else 0
+        self.last_command = np.asarray(bias_currents(cfg.plant, initial_support(cfg)), dtype=float)
+        self._next_event_id = PLANT_EVENT_ID0
+
+    @property
+    def k(self) -> int:
+        return self.plant.k
+
+    @property
+    def t(self) -> float:
+        return self.plant.k / self.cfg.pid.rate_hz
+
+    @property
+    def done(self) -> bool:
+        return bool(self.stopped) or (self.n_steps > 0 and self.plant.k >= self.n_steps)
+
+    def plant_event(self, kind: str, detail: str, target: str = "", value: float = 0.0) -> FailureSpec:
+        self._next_event_id += 1
+        return FailureSpec(kind, target, self.t, 0.0, value, id=self._next_event_id, source="plant", detail=detail)
+
+    def sample(self) -> Sample:
+        """Apply the events due at this sample, then sense."""
+        k = self.plant.k
+        support, applied = self.faults.before_sample(k, self.plant.support)
+        if support != self.plant.support:
+            self.plant.set_support(support)
+            if self.faults.left_failed and self.cfg.sim.spin_down_after_failure:
+                self.plant.spin_down = True
+        y, valid = self.faults.filter_sensors(self.plant.sense())
+        return Sample(k, self.t, y, valid, applied)
+
+    def advance(self, command: np.ndarray | None) -> list[FailureSpec]:
+        """Integrate [t_k, t_k+1) with ``command`` (None: hold the last one); return plant events raised."""
+        events: list[FailureSpec] = []
+        if command is None:
+            u = self.last_command
+        else:
+            u = np.asarray(command, dtype=float)
+            if u.shape != (4,) or not np.all(np.isfinite(u)):
+                events.append(self.plant_event("bad_command", f"rejected command {u.tolist()!r}: held the last valid"))
+                u = self.last_command
+            else:
+                self.last_command = u
+        try:
+            self.plant.advance(self.faults.filter_command(u))
+        except DivergenceError as e:
+            self.stopped = "divergence"
+            events.append(self.plant_event("divergence", str(e)))
+            return events
+        events.extend(self._safety_checks())
+        return events
+
+    def _safety_checks(self) -> list[FailureSpec]:
+        out = self.plant.outputs()
+        gap = self.cfg.plant.amb.air_gap
+        xb, yb = self.plant.true_measurement()[:2]
+        for name, x, y in (("a", out.xa, out.ya), ("b", xb, yb)):
+            r = math.hypot(x, y)
+            if r >= gap:
+                self.stopped = "touchdown"
+                return [self.plant_event("touchdown", f"rotor at AMB {name} moved {r * 1e6:.1f} um >= air gap "
+                                         f"{gap * 1e6:.1f} um", target=name, value=r)]
+        return []
+
+
+@dataclass
+class Trajectory:
+    """Result of a batch run: per-sample arrays (sample k at row k)."""
+
+    t: np.ndarray  # (n,) [s]
+    y: np.ndarray  # (n, 4) sensor readings [xb, yb, xs, ys] [m]
+    u: np.ndarray  # (n, 4) commands [A] (NaN where the controller was silent)
+    events: list[FailureSpec]
+    final_state: np.ndarray
+    stopped: str = ""
+
+
+def run_batch(cfg: RunConfig, n_steps: int | None = None) -> Trajectory:
+    """Run the closed loop of ``cfg`` without ROS, in the lockstep order of the ROS path."""
+    from amb_controller_node.loop import ControllerLoop
+
+    loop = PlantLoop(cfg)
+    ctrl = ControllerLoop(cfg.pid, controller_offsets(cfg), left_active=initial_support(cfg).left_amb)
+    for spec in loop.faults.pending:
+        ctrl.add_event(spec.kind, spec.target, spec.t_apply, spec.duration)
+    n = loop.n_steps if n_steps is None else n_steps
+    if n <= 0:
+        raise ValueError("run_batch needs a finite number of steps (sim.duration > 0 or n_steps)")
+    t = np.empty(n)
+    y = np.empty((n, 4))
+    u = np.full((n, 4), np.nan)
+    events: list[FailureSpec] = []
+    for k in range(n):
+        s = loop.sample()
+        events.extend(s.events)
+        t[k] = s.t
+        y[k] = s.y
+        cmd = ctrl.on_sample(k, s.y, s.valid)
+        if cmd is not None:
+            u[k] = cmd
+        events.extend(loop.advance(cmd))
+        if loop.stopped:
+            t, y, u = t[: k + 1], y[: k + 1], u[: k + 1]
+            break
+    return Trajectory(t, y, u, events, loop.plant.state.copy(), loop.stopped)

@@ -1,0 +1,292 @@
+"""Plant node: a thin rclpy adapter over :class:`~ntzcb_sim_node.loop.PlantLoop`.
+
+Publishes ``/sensors/displacement`` (RotorDisplacement, stamped with simulation time), ``/plant/state``
+(every ``sim.state_decimation`` samples), ``/clock`` and plant-side ``/events``; subscribes to
+``/amb/command`` and to the injector's ``/events``.
+
+Time modes (``sim.time_mode``):
+
+* ``lockstep``: publish sample k, wait for the command answering k, integrate [k, k+1), repeat.
+  Deterministic; as fast as the graph allows. A command not arriving within ``sim.command_timeout``
+  wall seconds is a dead controller: a ``controller_timeout`` event, a left-AMB failure (the catcher takes
+  over) and the run goes on holding the last command.
+* ``realtime``: lockstep, never ahead of the wall clock; counts overruns, reports the real-time factor.
+* ``free``: a wall-clock timer integrates one period per tick with the latest command held; reports period
+  jitter and command age.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any
+
+import numpy as np
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+
+from msgs_config.msg import CoilCurrentCommand, FailureEvent, PlantState, RotorDisplacement
+
+from .config import RunConfig
+from .faults import FailureSpec, check_failure
+from .loop import PlantLoop, Sample
+from .ros_util import (
+    EVENT_QOS,
+    LOOP_QOS,
+    TOPIC_CLOCK,
+    TOPIC_COMMAND,
+    TOPIC_EVENTS,
+    TOPIC_SENSORS,
+    TOPIC_STATE,
+    load_config,
+    run_node,
+    sim_stamp,
+)
+
+PLANT_PREFIXES = ("rotor.", "amb.", "ntzcb.", "sensor.", "sim.", "controller.")
+
+
+def event_msg(spec: FailureSpec, stamp: Any) -> FailureEvent:
+    msg = FailureEvent()
+    msg.header.stamp = stamp
+    msg.id, msg.kind, msg.target = spec.id, spec.kind, spec.target
+    msg.t_apply, msg.duration, msg.value = spec.t_apply, spec.duration, spec.value
+    msg.source, msg.detail = spec.source, spec.detail
+    return msg
+
+
+class PlantNode(Node):
+    """The plant. ``finished`` completes when the run ends (duration reached or a terminal event)."""
+
+    def __init__(self, context: Context | None = None, overrides: list[Parameter] | None = None,
+                 name: str = "plant") -> None:
+        super().__init__(name, context=context, parameter_overrides=overrides or [])
+        self.cfg: RunConfig = load_config(self, PLANT_PREFIXES)
+        self.loop = PlantLoop(self.cfg, schedule=False)  # the schedule arrives from the injector
+        self.rate = self.cfg.pid.rate_hz
+        self.dt = 1.0 / self.rate
+        self.mode = self.cfg.sim.time_mode
+        self.finished: Future = Future()
+        self.summary: dict[str, Any] = {}
+
+        self.pub_sensors = self.create_publisher(RotorDisplacement, TOPIC_SENSORS, LOOP_QOS)
+        self.pub_state = self.create_publisher(PlantState, TOPIC_STATE, LOOP_QOS)
+        self.pub_clock = self.create_publisher(Clock, TOPIC_CLOCK, LOOP_QOS)
+        self.pub_events = self.create_publisher(FailureEvent, TOPIC_EVENTS, EVENT_QOS)
+        self.create_subscription(CoilCurrentCommand, TOPIC_COMMAND, self._on_command, LOOP_QOS)
+        self.create_subscription(FailureEvent, TOPIC_EVENTS, self._on_event, EVENT_QOS)
+
+        self._sensor_msg = RotorDisplacement()
+        self._clock_msg = Clock()
+        self._armed = not self.cfg.sim.wait_for_injector
+        self._started = False
+        self._waiting_since = 0.0
+        self._controller_dead = False
+        self._latest_cmd: np.ndarray | None = None
+        self._latest_cmd_seq = -1
+        self.stats: dict[str, Any] = {"stale_commands": 0, "timeouts": 0, "overruns": 0, "commands": 0}
+        self._t_start_wall = time.monotonic()
+        self._t0_run = 0.0
+        self._periods: list[float] = []
+        self._ages: list[int] = []
+        self._start_timer = self.create_timer(0.01, self._try_start)
+        self._watchdog = self.create_timer(0.05, self._check_watchdog) if self.mode != "free" else None
+        self._free_timer: Any = None
+        self._last_tick = 0.0
+
+    # ---------------------------------------------------------------- start
+    def _try_start(self) -> None:
+        waited = time.monotonic() - self._t_start_wall
+        n_sub = self.pub_sensors.get_subscription_count()
+        ready = n_sub >= self.cfg.sim.min_subscribers and self._armed
+        if self.mode != "free":
+            ready = ready and self.count_publishers(TOPIC_COMMAND) > 0
+        if not ready and waited < self.cfg.sim.start_timeout:
+            return
+        if not ready:
+            self.get_logger().warning(
+                f"starting after {waited:.1f} s without all peers (sensor subscribers {n_sub}, "
+                f"injector armed {self._armed})")
+        self._start_timer.cancel()
+        self._started = True
+        self._t0_run = time.monotonic()
+        self.get_logger().info(f"run starts: mode={self.mode} rate={self.rate:g} Hz duration={self.cfg.sim.duration} s")
+        if self.mode == "free":
+            self._last_tick = time.monotonic()
+            self._publish_sample(self.loop.sample())
+            self._free_timer = self.create_timer(self.dt, self._free_tick)
+        else:
+            self._publish_next()
+
+    # ---------------------------------------------------------------- events
+    def _on_event(self, msg: FailureEvent) -> None:
+        if msg.source == "plant":
+            return
+        if msg.kind == "armed":
+            self._armed = True
+            return
+        reason = check_failure(msg.kind, msg.target, msg.duration, msg.value)
+        if reason:
+            self._publish_events([self.loop.plant_event("rejected_event", f"event {msg.id}: {reason}")])
+            return
+        self.loop.faults.schedule(FailureSpec(msg.kind, msg.target, msg.t_apply, msg.duration, msg.value,
+                                              id=msg.id, source=msg.source, detail=msg.detail))
+
+    def _publish_events(self, events: list[FailureSpec], applied: bool = False) -> None:
+        stamp = sim_stamp(self.loop.k, self.rate)
+        for spec in events:
+            if applied:  # acknowledge an injector event as applied by the plant at this sample
+                spec = FailureSpec(spec.kind, spec.target, self.loop.t, spec.duration, spec.value,
+                                   id=spec.id, source="plant", detail=f"applied (from {spec.source}) {spec.detail}")
+            self.pub_events.publish(event_msg(spec, stamp))
+
+    # ---------------------------------------------------------------- loop
+    def _publish_sample(self, s: Sample) -> None:
+        if s.events:
+            self._publish_events(s.events, applied=True)
+        m = self._sensor_msg
+        m.header.stamp = sim_stamp(s.k, self.rate)
+        m.seq = s.k
+        m.xb, m.yb, m.xs, m.ys = s.y.tolist()
+        m.valid = s.valid
+        if s.k % self.cfg.sim.clock_decimation == 0:
+            self._clock_msg.clock = m.header.stamp
+            self.pub_clock.publish(self._clock_msg)
+        self.pub_sensors.publish(m)
+        if s.k % self.cfg.sim.state_decimation == 0:
+            self.pub_state.publish(self._state_msg(m.header.stamp, s.k))
+        self._waiting_since = time.monotonic()
+
+    def _publish_next(self) -> None:
+        """Publish samples; integrate straight on through samples in which the controller is silent."""
+        while True:
+            if self.loop.done:
+                self._finish()
+                return
+            s = self.loop.sample()
+            self._publish_sample(s)
+            if not (self._controller_dead or self.loop.faults.controller_silent(s.k)):
+                return  # wait for the command answering sample k
+            self._advance(None)
+
+    def _advance(self, u: np.ndarray | None) -> None:
+        events = self.loop.advance(u)
+        if events:
+            self._publish_events(events)
+        if self.mode == "realtime":
+            ahead = self._t0_run + self.loop.k * self.dt - time.monotonic()
+            if ahead > 0:
+                time.sleep(ahead)
+            elif -ahead > self.dt:
+                self.stats["overruns"] += 1
+
+    def _on_command(self, msg: CoilCurrentCommand) -> None:
+        self.stats["commands"] += 1
+        u = np.array((msg.i_xb, msg.i_yb, msg.i_xa, msg.i_ya))
+        if self.mode == "free":
+            self._latest_cmd, self._latest_cmd_seq = u, msg.seq
+            return
+        if not self._started or msg.seq != self.loop.k or self.loop.done:
+            self.stats["stale_commands"] += 1
+            return
+        self._advance(u)
+        self._publish_next()
+
+    def _check_watchdog(self) -> None:
+        if not self._started or self._controller_dead or self.loop.done:
+            return
+        if time.monotonic() - self._waiting_since <= self.cfg.sim.command_timeout:
+            return
+        self.stats["timeouts"] += 1
+        self._controller_dead = True
+        detail = (f"no command for sample {self.loop.k} within {self.cfg.sim.command_timeout} s: "
+                  "controller presumed dead; left end handed to the catcher bearing")
+        self.get_logger().error(detail)
+        self._publish_events([self.loop.plant_event("controller_timeout", detail)])
+        self.loop.faults.schedule(FailureSpec("left_amb_failure", "left", self.loop.t, id=self.loop.k + 2_000_000,
+                                              source="plant", detail="watchdog: controller timeout"))
+        self._advance(None)
+        self._publish_next()
+
+    def _free_tick(self) -> None:
+        now = time.monotonic()
+        self._periods.append(now - self._last_tick)
+        self._last_tick = now
+        if self._latest_cmd_seq >= 0:
+            self._ages.append(self.loop.k - self._latest_cmd_seq)
+        self._advance(self._latest_cmd)
+        if self.loop.done:
+            self._finish()
+            return
+        self._publish_sample(self.loop.sample())
+
+    def _state_msg(self, stamp: Any, k: int) -> PlantState:
+        p = self.loop.plant
+        out = p.outputs()
+        x = p.state
+        sup = p.support
+        m = PlantState()
+        m.header.stamp = stamp
+        m.seq = k
+        m.left_amb_active, m.right_amb_active, m.magnet_on = sup.left_amb, sup.right_amb, sup.magnet
+        if sup.left_amb:
+            m.support_mode = PlantState.MODE_LEVITATED
+        elif sup.magnet and float(x[12]) > 0.99:
+            m.support_mode = PlantState.MODE_NTZCB
+        elif sup.magnet:
+            m.support_mode = PlantState.MODE_TRANSITION
+        else:
+            m.support_mode = PlantState.MODE_UNSUPPORTED
+        m.q = x[0:4].tolist()
+        m.q_dot = x[4:8].tolist()
+        m.xb, m.yb, m.xs, m.ys = p.true_measurement().tolist()
+        m.xa, m.ya = float(out.xa), float(out.ya)
+        m.xp1, m.xp2, m.vp1, m.vp2 = x[8:12].tolist()
+        m.contact_force_x = out.contact_fx.tolist()
+        m.contact_force_y = out.contact_fy.tolist()
+        m.penetration_x = out.pen_x.tolist()
+        m.penetration_y = out.pen_y.tolist()
+        m.magnet_force = float(out.magnet_force[0])
+        m.amb_force = out.amb_force.tolist()
+        m.applied_current = p.applied_command.tolist()
+        m.speed_rpm = float(x[14]) * 60.0 / (2.0 * np.pi)
+        return m
+
+    # ---------------------------------------------------------------- end
+    def _finish(self) -> None:
+        if self.finished.done():
+            return
+        wall = time.monotonic() - self._t0_run
+        sim_t = self.loop.t
+        self.summary = {
+            "steps": self.loop.k, "sim_time": sim_t, "wall_time": wall,
+            "real_time_factor": sim_t / wall if wall > 0 else float("inf"),
+            "stopped": self.loop.stopped or "duration", **self.stats,
+        }
+        if self._periods:
+            per = np.array(self._periods[1:] or self._periods)
+            self.summary["period_jitter_us"] = {
+                "p50": float(np.percentile(np.abs(per - self.dt), 50) * 1e6),
+                "p99": float(np.percentile(np.abs(per - self.dt), 99) * 1e6),
+                "max": float(np.max(np.abs(per - self.dt)) * 1e6),
+            }
+            self.summary["overruns"] = int(np.sum(per > 1.5 * self.dt))
+        if self._ages:
+            ages = np.array(self._ages)
+            self.summary["command_age_samples"] = {"p50": float(np.percentile(ages, 50)), "max": int(ages.max())}
+        if self._free_timer is not None:
+            self._free_timer.cancel()
+        self._publish_events([self.loop.plant_event("run_complete", json.dumps(self.summary))])
+        self.get_logger().info(f"run complete: {self.summary}")
+        self.finished.set_result(self.summary)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(lambda ctx: PlantNode(ctx), argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

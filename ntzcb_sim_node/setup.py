@@ -1,0 +1,22 @@
+"""colcon / ament_python build of ntzcb_sim_node (entry points are in setup.cfg)."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "ntzcb_sim_node"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="ntzcb-sil developers",
+    maintainer_email="dev@ntzcb-sil.invalid",
+    description="Plant node and failure injector of ntzcb-sil",
+    license="Apache-2.0",
+    extras_require={"test": ["pytest"]},
+)
