@@ -10,6 +10,7 @@ Exit codes: 0 success, 1 the run failed (peer died, data lost, interrupted), 2 b
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,30 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (sets sim.duration)")
 
 
+# Further subcommands live in their own modules; each provides ``register(subparsers)`` (adding a parser
+# with ``set_defaults(handler=...)``) and its handler ``(args) -> exit code``.
+PLUGIN_MODULES = (
+    "ntzcb_sil.replay",  # replay BAG
+    "ntzcb_sil.diff",  # diff BAG_A BAG_B
+    "ntzcb_sil.rerun",  # rerun BAG
+    "ntzcb_sil.report",  # report BAG
+    "ntzcb_sil.sweep",  # sweep SCENARIO --grid ...
+    "ntzcb_sil.paper",  # paper (Fig. 3 / Fig. 4 studies)
+    "ntzcb_sil.bench",  # bench
+)
+
+
+def _register_plugins(sub: Any) -> None:
+    for name in PLUGIN_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name == name:
+                continue
+            raise
+        mod.register(sub)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="ntzcb-sil", description="AMB rotor + NTZCB software-in-the-loop bench")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -41,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("scenarios", help="list shipped scenarios")
     chk = sub.add_parser("check", help="validate a scenario and overrides without running")
     _add_config_args(chk)
+    _register_plugins(sub)
     return ap
 
 
@@ -117,6 +143,9 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.cmd == "run":
             return cmd_run(args)
+        handler = getattr(args, "handler", None)
+        if handler is not None:
+            return int(handler(args))
         if args.cmd == "demo":
             ns = argparse.Namespace(bag=None, no_bag=False, storage="mcap", in_process=False, timeout=600.0,
                                     duration=None)

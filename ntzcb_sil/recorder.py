@@ -133,8 +133,20 @@ class RecorderNode(Node):
         super().__init__(name, context=context)
         self.recorder = recorder
         self.run_complete: str | None = None
-        for topic, msg_type, _name, qos in RECORDED:
-            self.create_subscription(msg_type, topic, self._callback(topic), qos, raw=True)
+        self.subs = {topic: self.create_subscription(msg_type, topic, self._callback(topic), qos, raw=True)
+                     for topic, msg_type, _name, qos in RECORDED}
+        self.ready = False
+        self._events_pub = self.create_publisher(FailureEvent, TOPIC_EVENTS, EVENT_QOS)
+        self._ready_timer = self.create_timer(0.01, self._check_ready)
+
+    def _check_ready(self) -> None:
+        """Once every recorded topic has its publishers matched, tell the plant (``recorder_ready``)."""
+        need = {TOPIC_SENSORS: 1, TOPIC_COMMAND: 1, TOPIC_STATE: 1, TOPIC_CLOCK: 1, TOPIC_EVENTS: 2}
+        if all(self.subs[t].get_publisher_count() >= n for t, n in need.items()):
+            self._ready_timer.cancel()
+            self.ready = True
+            msg = FailureEvent(kind="recorder_ready", source="recorder", detail="all recorded topics matched")
+            self._events_pub.publish(msg)
 
     def _callback(self, topic: str) -> Any:
         rec = self.recorder

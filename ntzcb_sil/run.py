@@ -101,6 +101,7 @@ def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool 
     apply_ros_env_defaults()
     flat = dict(cfg.flat)
     flat["sim.min_subscribers"] = 2 if bag is not None else 1
+    flat["sim.wait_for_recorder"] = bag is not None
     if cfg.sim.duration <= 0 and wall_timeout is None:
         wall_timeout = None  # runs until SIGINT
     meta = {"scenario": scenario, "version": project_version(), "time_mode": cfg.sim.time_mode,

@@ -71,3 +71,4 @@
       substeps: 0
       time_mode: lockstep
       wait_for_injector: true
+      wait_for_recorder: false

@@ -57,6 +57,7 @@ class SimParams:
     clock_decimation: int = 1  # publish /clock every N control periods
     substeps: int = 0  # integrator substeps per control period (0 = automatic)
     wait_for_injector: bool = True  # lockstep: do not start before the failure injector armed its schedule
+    wait_for_recorder: bool = False  # do not start before a recorder reported all its topics matched
     start_timeout: float = 30.0  # wall seconds to wait for the controller (and injector) at start [s]
     min_subscribers: int = 1  # lockstep: sensor subscribers (controller, recorder, ...) to wait for at start
     spin_down_after_failure: bool = False  # apply rotor.spin_down_rate after a left-AMB failure
@@ -136,7 +137,7 @@ DESCRIPTIONS: dict[str, str] = {
     "ntzcb.pole_area": "magnetic pole area S [m^2]",
     "ntzcb.saturation_flux": "material saturation induction [T]",
     "ntzcb.coil_time_constant": "electromagnet coil L/R time constant [s]",
-    "ntzcb.contact_model": "edge contact model: paper | angled",
+    "ntzcb.contact_model": "edge contact model: paper | paper_strict | angled",
     "ntzcb.edge_angle_deg": "edge normal angle from x (angled model) [deg]",
     "sensor.gain": "eddy-current sensor calibration factor [-]",
     "sensor.noise_std": "sensor white noise std per sample [m]",
@@ -162,6 +163,7 @@ DESCRIPTIONS: dict[str, str] = {
     "sim.clock_decimation": "publish /clock every N periods",
     "sim.substeps": "integrator substeps per period (0 = automatic)",
     "sim.wait_for_injector": "lockstep: wait for the failure injector's armed schedule",
+    "sim.wait_for_recorder": "do not start before a recorder reports recorder_ready on /events",
     "sim.start_timeout": "wait for the peers at start [wall s]",
     "sim.min_subscribers": "lockstep: sensor subscribers to wait for before the first sample",
     "sim.spin_down_after_failure": "apply rotor.spin_down_rate after a left-AMB failure",

@@ -82,6 +82,7 @@ class PlantNode(Node):
         self._sensor_msg = RotorDisplacement()
         self._clock_msg = Clock()
         self._armed = not self.cfg.sim.wait_for_injector
+        self._recorder_ready = not self.cfg.sim.wait_for_recorder
         self._started = False
         self._waiting_since = 0.0
         self._controller_dead = False
@@ -96,12 +97,14 @@ class PlantNode(Node):
         self._watchdog = self.create_timer(0.05, self._check_watchdog) if self.mode != "free" else None
         self._free_timer: Any = None
         self._last_tick = 0.0
+        self.get_logger().info(f"plant ready ({self.mode}, {self.rate:g} Hz, {self.cfg.sim.initial_support}); "
+                               "waiting for the controller")
 
     # ---------------------------------------------------------------- start
     def _try_start(self) -> None:
         waited = time.monotonic() - self._t_start_wall
         n_sub = self.pub_sensors.get_subscription_count()
-        ready = n_sub >= self.cfg.sim.min_subscribers and self._armed
+        ready = n_sub >= self.cfg.sim.min_subscribers and self._armed and self._recorder_ready
         if self.mode != "free":
             ready = ready and self.count_publishers(TOPIC_COMMAND) > 0
         if not ready and waited < self.cfg.sim.start_timeout:
@@ -109,7 +112,7 @@ class PlantNode(Node):
         if not ready:
             self.get_logger().warning(
                 f"starting after {waited:.1f} s without all peers (sensor subscribers {n_sub}, "
-                f"injector armed {self._armed})")
+                f"injector armed {self._armed}, recorder ready {self._recorder_ready})")
         self._start_timer.cancel()
         self._started = True
         self._t0_run = time.monotonic()
@@ -127,6 +130,9 @@ class PlantNode(Node):
             return
         if msg.kind == "armed":
             self._armed = True
+            return
+        if msg.kind == "recorder_ready":
+            self._recorder_ready = True
             return
         reason = check_failure(msg.kind, msg.target, msg.duration, msg.value)
         if reason:
