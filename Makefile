@@ -48,7 +48,7 @@ bench: setup
 
 lock:
 	$(PY) -m pip install -q -r requirements.in
-	(echo "# Full pinned environment (pip freeze of requirements.in). Regenerate: make lock"; $(PY) -m pip freeze --all --exclude-editable | grep -vE '^(-e|pip==)') > requirements.lock
+	$(PY) tools/lock.py
 
 clean:
 	rm -rf $(VENV) build

@@ -9,12 +9,12 @@ from contextlib import contextmanager
 from typing import Any
 
 import rclpy
-from ntzcb_sim_node.config import RunConfig, validate
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from ntzcb_sil.run import overrides
+from ntzcb_sim_node.config import RunConfig, validate
 
 
 def wait_for(cond: Callable[[], bool], timeout: float, what: str) -> None:

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 import yaml
-from ntzcb_sim_node.config import ConfigError, defaults, flatten, validate
 
 from ntzcb_sil import scenario as scen
+from ntzcb_sim_node.config import ConfigError, defaults, flatten, validate
 
 ROOT = Path(__file__).resolve().parent.parent
 

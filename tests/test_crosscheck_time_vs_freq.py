@@ -16,14 +16,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+
 from amb_controller_node.pid import AmbController, PidParams
+from ntzcb_sim_node import linear as lin
 from ntzcb_sim_node.batch import simulate
 from ntzcb_sim_node.params import AmbParams, NtzcbParams, PlantParams
 from ntzcb_sim_node.plant import PlantSim, jacobian, pack_params
 from ntzcb_sim_node.state import MAG, OMEGA, PHI, XP1, XP2, Support
 from ntzcb_sim_node.statics import bias_currents, edge_preload, static_state
-
-from ntzcb_sim_node import linear as lin
 
 LEV, ENG = Support.levitated(), Support.ntzcb()
 PID = PidParams()

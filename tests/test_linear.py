@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 import scipy.signal as sig
+
 from amb_controller_node.pid import AmbController, PidParams
+from ntzcb_sim_node import linear as lin
 from ntzcb_sim_node.params import NtzcbParams, PlantParams
 from ntzcb_sim_node.state import Support
-
-from ntzcb_sim_node import linear as lin
 
 P = PlantParams()
 PID = PidParams()

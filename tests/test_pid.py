@@ -8,9 +8,10 @@ import time
 import numpy as np
 import pytest
 import scipy.signal as sig
-from amb_controller_node.pid import AmbController, DiscretePid, PidParams
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from amb_controller_node.pid import AmbController, DiscretePid, PidParams
 from ntzcb_sim_node.params import ParameterError
 
 P = PidParams()

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from ntzcb_sim_node.contacts import EXP_POTENTIAL
 from ntzcb_sim_node.kernel import pack_params
 from ntzcb_sim_node.params import AmbParams, NtzcbParams, PlantParams, RotorParams, SensorParams

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from ntzcb_sim_node.params import AmbParams, NtzcbParams, ParameterError, PlantParams, RotorParams, SensorParams
 from ntzcb_sim_node.plant import DivergenceError, PlantSim
 from ntzcb_sim_node.state import XP1, Support

@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+
 from ntzcb_sim_node.params import AmbParams, NtzcbParams, PlantParams, RotorParams
 from ntzcb_sim_node.plant import PlantSim
 from ntzcb_sim_node.state import MAG, N_STATE, OMEGA, XP1, XP2, Support

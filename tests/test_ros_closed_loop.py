@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ntzcb_sim_node.loop import run_batch
 
 from ntzcb_sil import scenario as scen
 from ntzcb_sil.bagread import read_bag
 from ntzcb_sil.run import run_graph
+from ntzcb_sim_node.loop import run_batch
 
 pytestmark = pytest.mark.timeout(180)
 

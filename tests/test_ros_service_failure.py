@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import pytest
-from amb_controller_node.controller_node import CONTROLLER_PREFIXES, ControllerNode
-from ntzcb_sim_node.failure_injector_node import FailureInjectorNode
-from ntzcb_sim_node.plant_node import PLANT_PREFIXES, PlantNode
 from rclpy.context import Context
 from rclpy.node import Node
-from rosutil import config, params_for, spinning, wait_for
 
+from amb_controller_node.controller_node import CONTROLLER_PREFIXES, ControllerNode
 from msgs_config.srv import InjectFailure
+from ntzcb_sim_node.failure_injector_node import FailureInjectorNode
+from ntzcb_sim_node.plant_node import PLANT_PREFIXES, PlantNode
+from rosutil import config, params_for, spinning, wait_for
 
 pytestmark = pytest.mark.timeout(120)
 
