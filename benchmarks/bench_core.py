@@ -20,13 +20,14 @@ import sys
 import time
 from typing import Any
 
-import ntzcb_sim_node.kernel as K
 import numpy as np
+from scipy.integrate import solve_ivp
+
+import ntzcb_sim_node.kernel as K
 from ntzcb_sim_node.params import PlantParams
 from ntzcb_sim_node.plant import PlantSim, support_mask
 from ntzcb_sim_node.state import Support
 from ntzcb_sim_node.statics import bias_currents
-from scipy.integrate import solve_ivp
 
 
 def bench_plant(params: PlantParams, interval: float, plant_seconds: float, rate_hz: float) -> dict[str, Any]:

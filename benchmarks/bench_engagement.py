@@ -18,6 +18,7 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+
 from ntzcb_sim_node.params import PlantParams
 from ntzcb_sim_node.plant import DivergenceError, PlantSim
 from ntzcb_sim_node.state import XP1, XP2, Support

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from ntzcb_sim_node.config import ConfigError
 
 from . import scenario as scen

@@ -16,6 +16,14 @@ from pathlib import Path
 from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
+from rclpy.context import Context
+from rclpy.node import Node
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+from rosgraph_msgs.msg import Clock
+
+from msgs_config.msg import CoilCurrentCommand, FailureEvent, PlantState, RotorDisplacement
 from ntzcb_sim_node.ros_util import (
     EVENT_QOS,
     LOOP_QOS,
@@ -25,14 +33,6 @@ from ntzcb_sim_node.ros_util import (
     TOPIC_SENSORS,
     TOPIC_STATE,
 )
-from rclpy.context import Context
-from rclpy.node import Node
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
-from rosgraph_msgs.msg import Clock
-
-from msgs_config.msg import CoilCurrentCommand, FailureEvent, PlantState, RotorDisplacement
 
 CUSTOM_TYPES = ("RotorDisplacement", "CoilCurrentCommand", "PlantState", "FailureEvent")
 RECORDED = (

@@ -24,13 +24,14 @@ from typing import Any
 import rclpy
 import yaml
 from ament_index_python.packages import get_package_prefix
-from ntzcb_sim_node.config import RunConfig, Value, nested
-from ntzcb_sim_node.ros_env import apply_ros_env_defaults
-from ntzcb_sim_node.ros_util import make_executor
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+
+from ntzcb_sim_node.config import RunConfig, Value, nested
+from ntzcb_sim_node.ros_env import apply_ros_env_defaults
+from ntzcb_sim_node.ros_util import make_executor
 
 from .recorder import BagRecorder, RecorderNode, RecordStats
 

@@ -15,6 +15,7 @@ from typing import Any
 
 import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
 from ntzcb_sim_node.config import ConfigError, RunConfig, flatten, validate
 
 SCENARIO_KEYS = ("name", "description", "parameters")

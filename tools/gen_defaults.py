@@ -9,6 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import yaml
+
 from ntzcb_sim_node.config import defaults, nested
 
 OUT = Path(__file__).resolve().parent.parent / "msgs_config" / "config" / "paper_defaults.yaml"

@@ -16,6 +16,12 @@ import math
 from dataclasses import replace
 from typing import Any
 
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from msgs_config.msg import CoilCurrentCommand, FailureEvent, RotorDisplacement
 from ntzcb_sim_node.config import ConfigError, RunConfig
 from ntzcb_sim_node.loop import controller_offsets, initial_support
 from ntzcb_sim_node.ros_util import (
@@ -27,12 +33,6 @@ from ntzcb_sim_node.ros_util import (
     load_config,
     run_node,
 )
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.context import Context
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-
-from msgs_config.msg import CoilCurrentCommand, FailureEvent, RotorDisplacement
 
 from .loop import ControllerLoop
 from .stability import StabilityReport, check_stability

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
 from ntzcb_sim_node.params import ParameterError, positive
 
 __all__ = ["CHANNELS", "AmbController", "DiscretePid", "ParameterError", "PidParams"]

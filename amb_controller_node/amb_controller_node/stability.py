@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+
 from ntzcb_sim_node.linear import growth_rates, min_stable_rate
 from ntzcb_sim_node.params import PlantParams
 from ntzcb_sim_node.state import Support

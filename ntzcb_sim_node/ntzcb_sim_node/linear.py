@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg as sla
+
 from amb_controller_node.pid import DiscretePid, PidParams
 
 from .params import AmbParams, PlantParams
