@@ -33,6 +33,7 @@ from ntzcb_sim_node.ros_util import (
     load_config,
     run_node,
 )
+from ntzcb_sim_node.wire import decode_sensor, encode_command
 
 from .loop import ControllerLoop
 from .stability import StabilityReport, check_stability
@@ -57,34 +58,28 @@ class ControllerNode(Node):
         self.core = ControllerLoop(self.cfg.pid, controller_offsets(self.cfg),
                                    left_active=initial_support(self.cfg).left_amb)
         self.pub = self.create_publisher(CoilCurrentCommand, TOPIC_COMMAND, LOOP_QOS)
-        self.create_subscription(RotorDisplacement, TOPIC_SENSORS, self._on_sample, LOOP_QOS)
+        self.create_subscription(RotorDisplacement, TOPIC_SENSORS, self._on_sample, LOOP_QOS, raw=True)
         self.create_subscription(FailureEvent, TOPIC_EVENTS, self._on_event, EVENT_QOS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._cmd = CoilCurrentCommand()
-        self._cmd.right_active = True
         self.bad_samples = 0
 
     def _on_event(self, msg: FailureEvent) -> None:
         if msg.source != "plant":
             self.core.add_event(msg.kind, msg.target, msg.t_apply, msg.duration)
 
-    def _on_sample(self, msg: RotorDisplacement) -> None:
-        y = (msg.xb, msg.yb, msg.xs, msg.ys)
+    def _on_sample(self, raw: bytes) -> None:
+        ns, seq, y, valid = decode_sensor(raw)
         try:
-            u = self.core.on_sample(msg.seq, y, msg.valid)
+            u = self.core.on_sample(seq, y, valid)
         except ValueError as e:  # non-finite reading: no command; the plant's watchdog / hold applies
             self.bad_samples += 1
             if self.bad_samples <= 5:
-                self.get_logger().error(f"sample {msg.seq}: {e}")
+                self.get_logger().error(f"sample {seq}: {e}")
             return
         if u is None:
             return
-        c = self._cmd
-        c.header.stamp = msg.header.stamp
-        c.seq = msg.seq
-        c.i_xb, c.i_yb, c.i_xa, c.i_ya = u.tolist()
-        c.left_active = self.core.left_active
-        self.pub.publish(c)
+        a, b, c, d = u.tolist()
+        self.pub.publish(encode_command(ns, seq, a, b, c, d, self.core.left_active))
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         gains: dict[str, Any] = {}

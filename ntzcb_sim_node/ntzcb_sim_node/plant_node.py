@@ -45,6 +45,7 @@ from .ros_util import (
     run_node,
     sim_stamp,
 )
+from .wire import decode_command, encode_clock, encode_sensor
 
 PLANT_PREFIXES = ("rotor.", "amb.", "ntzcb.", "sensor.", "sim.", "controller.")
 
@@ -76,11 +77,10 @@ class PlantNode(Node):
         self.pub_state = self.create_publisher(PlantState, TOPIC_STATE, LOOP_QOS)
         self.pub_clock = self.create_publisher(Clock, TOPIC_CLOCK, LOOP_QOS)
         self.pub_events = self.create_publisher(FailureEvent, TOPIC_EVENTS, EVENT_QOS)
-        self.create_subscription(CoilCurrentCommand, TOPIC_COMMAND, self._on_command, LOOP_QOS)
+        self.create_subscription(CoilCurrentCommand, TOPIC_COMMAND, self._on_command, LOOP_QOS, raw=True)
         self.create_subscription(FailureEvent, TOPIC_EVENTS, self._on_event, EVENT_QOS)
 
-        self._sensor_msg = RotorDisplacement()
-        self._clock_msg = Clock()
+        self._period_ns = 1e9 / self.rate
         self._armed = not self.cfg.sim.wait_for_injector
         self._recorder_ready = not self.cfg.sim.wait_for_recorder
         self._started = False
@@ -153,17 +153,13 @@ class PlantNode(Node):
     def _publish_sample(self, s: Sample) -> None:
         if s.events:
             self._publish_events(s.events, applied=True)
-        m = self._sensor_msg
-        m.header.stamp = sim_stamp(s.k, self.rate)
-        m.seq = s.k
-        m.xb, m.yb, m.xs, m.ys = s.y.tolist()
-        m.valid = s.valid
+        ns = round(s.k * self._period_ns)
         if s.k % self.cfg.sim.clock_decimation == 0:
-            self._clock_msg.clock = m.header.stamp
-            self.pub_clock.publish(self._clock_msg)
-        self.pub_sensors.publish(m)
+            self.pub_clock.publish(encode_clock(ns))
+        xb, yb, xs, ys = s.y.tolist()
+        self.pub_sensors.publish(encode_sensor(ns, s.k, xb, yb, xs, ys, *s.valid))
         if s.k % self.cfg.sim.state_decimation == 0:
-            self.pub_state.publish(self._state_msg(m.header.stamp, s.k))
+            self.pub_state.publish(self._state_msg(sim_stamp(s.k, self.rate), s.k))
         self._waiting_since = time.monotonic()
 
     def _publish_next(self) -> None:
@@ -189,13 +185,14 @@ class PlantNode(Node):
             elif -ahead > self.dt:
                 self.stats["overruns"] += 1
 
-    def _on_command(self, msg: CoilCurrentCommand) -> None:
+    def _on_command(self, raw: bytes) -> None:
         self.stats["commands"] += 1
-        u = np.array((msg.i_xb, msg.i_yb, msg.i_xa, msg.i_ya))
+        _ns, seq, currents, _left = decode_command(raw)
+        u = np.array(currents)
         if self.mode == "free":
-            self._latest_cmd, self._latest_cmd_seq = u, msg.seq
+            self._latest_cmd, self._latest_cmd_seq = u, seq
             return
-        if not self._started or msg.seq != self.loop.k or self.loop.done:
+        if not self._started or seq != self.loop.k or self.loop.done:
             self.stats["stale_commands"] += 1
             return
         self._advance(u)
