@@ -59,7 +59,7 @@
       runout_phase_deg: 0.0
       seed: 0
     sim:
-      clock_decimation: 1
+      clock_decimation: 20
       command_timeout: 2.0
       delay_samples: 0
       duration: 0.5

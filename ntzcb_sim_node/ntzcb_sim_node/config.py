@@ -54,7 +54,7 @@ class SimParams:
     initial_support: str = "levitated"  # levitated | ntzcb
     command_timeout: float = 2.0  # lockstep: wall seconds to wait for a command before reacting [s]
     state_decimation: int = 20  # publish /plant/state every N control periods
-    clock_decimation: int = 1  # publish /clock every N control periods
+    clock_decimation: int = 20  # publish /clock every N control periods (default: every 1 ms at 20 kHz)
     substeps: int = 0  # integrator substeps per control period (0 = automatic)
     wait_for_injector: bool = True  # lockstep: do not start before the failure injector armed its schedule
     wait_for_recorder: bool = False  # do not start before a recorder reported all its topics matched

@@ -9,7 +9,6 @@ the ROS lockstep path (sample k -> command k -> integrate [k, k+1)), so both giv
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -124,11 +123,11 @@ class PlantLoop:
         return events
 
     def _safety_checks(self) -> list[FailureSpec]:
-        out = self.plant.outputs()
         gap = self.cfg.plant.amb.air_gap
-        xb, yb = self.plant.true_measurement()[:2]
-        for name, x, y in (("a", out.xa, out.ya), ("b", xb, yb)):
-            r = math.hypot(x, y)
+        ra, rb = self.plant.station_radii()
+        if ra < gap and rb < gap:
+            return []
+        for name, r in (("a", ra), ("b", rb)):
             if r >= gap:
                 self.stopped = "touchdown"
                 return [self.plant_event("touchdown", f"rotor at AMB {name} moved {r * 1e6:.1f} um >= air gap "

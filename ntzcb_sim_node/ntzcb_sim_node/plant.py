@@ -243,6 +243,12 @@ class PlantSim:
         K.measure(self._x, self._p, y)
         return y
 
+    def station_radii(self) -> tuple[float, float]:
+        """Radial displacement of the rotor axis at the AMB a and at the catcher end b [m] (cheap: per step)."""
+        xc, yc, thx, thy = self._x[:4].tolist()
+        la, lb = self.params.rotor.la, self.params.rotor.lb
+        return math.hypot(xc + la * thy, yc - la * thx), math.hypot(xc - lb * thy, yc + lb * thx)
+
     def outputs(self) -> PlantOutputs:
         """Contact, magnet and AMB forces at t_k (see :class:`PlantOutputs`)."""
         o = self._out
