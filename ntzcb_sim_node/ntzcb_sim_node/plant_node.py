@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
@@ -285,6 +286,12 @@ class PlantNode(Node):
         self._publish_events([self.loop.plant_event("run_complete", json.dumps(self.summary))])
         self.get_logger().info(f"run complete: {self.summary}")
         self.finished.set_result(self.summary)
+
+
+    def close(self) -> None:
+        """Before the node goes: let reliable subscribers (recorder, run command) receive what is in flight."""
+        for pub in (self.pub_sensors, self.pub_state, self.pub_events):
+            pub.wait_for_all_acked(Duration(seconds=2.0))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,133 @@
+"""``ntzcb-sil bench``: every performance figure of the loop, side by side in one run, to a JSON file.
+
+1. ping-pong ceiling (our message sizes, executor and QoS), in-process and cross-process;
+2. closed loop (lockstep ``paper_ntzcb`` at 30 krpm, 20 kHz): real-time factor in-process and
+   cross-process, and its ratio to the ceiling of (1) (steps per second / round trips per second);
+3. plant core alone vs scipy ``solve_ivp`` Radau (``benchmarks/bench_core.py``);
+4. recorder overhead (closed loop in-process with and without a bag);
+5. free-running mode: period jitter p50/p99/max and overruns at the nominal rate and at a lower rate.
+
+Each figure is the median of ``--reps`` repetitions with min and max. Figures are ratios measured in the
+same run on the same machine; absolute numbers move with the machine's load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from . import scenario as scen
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values), "n": len(values)}
+
+
+def _repeat(fn: Callable[[], float], reps: int) -> dict[str, float]:
+    return _stats([fn() for _ in range(reps)])
+
+
+def _loop_steps_per_s(duration: float, in_process: bool, bag: bool, sets: dict[str, Any] | None = None) -> float:
+    from .run import run_graph
+
+    cfg = scen.resolve(scen.load("paper_ntzcb"), {"rotor.speed_rpm": 30000.0, **(sets or {})}, duration)
+    with tempfile.TemporaryDirectory() as d:
+        res = run_graph(cfg, "bench", Path(d) / "bag" if bag else None, in_process=in_process, wall_timeout=600)
+    if not res.ok:
+        raise RuntimeError(f"bench run failed: {res.problems}")
+    return float(res.summary["steps"]) / float(res.summary["wall_time"])
+
+
+def _free(duration: float, rate_hz: float) -> dict[str, Any]:
+    from .run import run_graph
+
+    sets = {"sim.time_mode": "free", "controller.rate_hz": rate_hz, "controller.force": rate_hz < 20000.0}
+    cfg = scen.resolve(scen.load("paper_ntzcb"), sets, duration)
+    res = run_graph(cfg, "bench", None, in_process=False, wall_timeout=600)
+    s = res.summary
+    return {"rate_hz": rate_hz, "steps": s.get("steps"), "sustained_steps_per_s": s["steps"] / s["wall_time"],
+            "period_jitter_us": s.get("period_jitter_us"), "overruns": s.get("overruns"),
+            "command_age_samples": s.get("command_age_samples"), "stopped": s.get("stopped")}
+
+
+def _core(reps: int) -> dict[str, Any]:
+    runs = []
+    for _ in range(reps):
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "core.json"
+            subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_core.py"), str(out)], check=True,
+                           capture_output=True, timeout=900)
+            runs.append(json.loads(out.read_text()))
+    return {"runs": runs}
+
+
+def run_bench(reps: int, n_pingpong: int, duration: float, free_duration: float) -> dict[str, Any]:
+    from .pingpong import ping_pong
+
+    t0 = time.monotonic()
+    out: dict[str, Any] = {"machine": {"python": sys.version.split()[0]}, "reps": reps}
+    out["pingpong_round_trips_per_s"] = {
+        "in_process": _repeat(lambda: ping_pong(n_pingpong, True), reps),
+        "cross_process": _repeat(lambda: ping_pong(n_pingpong, False), reps),
+    }
+    rate = 20000.0
+    loop: dict[str, Any] = {}
+    for name, inproc in (("in_process", True), ("cross_process", False)):
+        sps = _repeat(lambda inproc=inproc: _loop_steps_per_s(duration, inproc, False), reps)  # type: ignore[misc]
+        ceiling = out["pingpong_round_trips_per_s"][name]["median"]
+        loop[name] = {"steps_per_s": sps, "real_time_factor": sps["median"] / rate,
+                      "ratio_to_pingpong_ceiling": sps["median"] / ceiling}
+    out["closed_loop_20kHz"] = loop
+    out["plant_core"] = _core(1 if reps < 3 else 2)
+    with_bag = _repeat(lambda: _loop_steps_per_s(duration, True, True), reps)
+    without = loop["in_process"]["steps_per_s"]
+    out["recorder_overhead"] = {"in_process_steps_per_s_without": without, "with_recording": with_bag,
+                                "overhead_fraction": 1.0 - with_bag["median"] / without["median"]}
+    out["free_running"] = [_free(free_duration, 20000.0), _free(free_duration, 2000.0)]
+    out["bench_wall_s"] = time.monotonic() - t0
+    return out
+
+
+def _print(r: dict[str, Any]) -> None:
+    pp = r["pingpong_round_trips_per_s"]
+    print(f"ping-pong ceiling: in-process {pp['in_process']['median']:.0f}/s, "
+          f"cross-process {pp['cross_process']['median']:.0f}/s")
+    for name, v in r["closed_loop_20kHz"].items():
+        print(f"closed loop {name}: {v['steps_per_s']['median']:.0f} steps/s, RTF {v['real_time_factor']:.3f}, "
+              f"{100 * v['ratio_to_pingpong_ceiling']:.0f}% of the ceiling")
+    for run in r["plant_core"]["runs"][:1]:
+        print(f"plant core: {json.dumps(run)[:300]}")
+    ro = r["recorder_overhead"]
+    print(f"recorder overhead (in-process): {100 * ro['overhead_fraction']:.1f}%")
+    for f in r["free_running"]:
+        print(f"free-running at {f['rate_hz']:.0f} Hz: sustained {f['sustained_steps_per_s']:.0f} steps/s, "
+              f"jitter {f['period_jitter_us']}, overruns {f['overruns']}")
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    r = run_bench(args.reps, args.pingpong, args.duration, args.free_duration)
+    _print(r)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(r, indent=2))
+    print(f"bench: {args.out.resolve()}")
+    return 0
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("bench", help="measure the loop against the transport ceiling (JSON)")
+    p.add_argument("--out", type=Path, default=Path("bench.json"))
+    p.add_argument("--reps", type=int, default=3)
+    p.add_argument("--pingpong", type=int, default=5000, help="round trips per ping-pong measurement")
+    p.add_argument("--duration", type=float, default=0.25, help="simulated seconds per closed-loop run")
+    p.add_argument("--free-duration", type=float, default=0.05, help="simulated seconds of the free-running runs")
+    p.set_defaults(handler=cmd_bench)
