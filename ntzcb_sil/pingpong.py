@@ -8,6 +8,7 @@ the far end as its own process for the cross-process figure.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from typing import Any
@@ -82,24 +83,33 @@ def ping_pong(n: int, in_process: bool, timeout: float = 120.0) -> float:
     """Round trips per second over ``n`` exchanges."""
     import subprocess
 
+    from .run import loop_cpus
+
     apply_ros_env_defaults()
     ctx = Context()
     rclpy.init(context=ctx)
     proc = None
     nodes: list[Node] = []
+    saved = os.sched_getaffinity(0)
     try:
         ex = make_executor(ctx)
         ping = PingNode(ctx, n)
         nodes.append(ping)
         if in_process:
             nodes.append(PongNode(ctx))
-        else:
+        else:  # both ends on one core, as run.loop_cpus() places the plant and the controller
+            cpus = loop_cpus()
+            if cpus is not None:
+                os.sched_setaffinity(0, cpus)
             proc = subprocess.Popen([sys.executable, "-m", "ntzcb_sil.pingpong", "pong"])
         for node in nodes:
             ex.add_node(node)
         spin_until(ex, ping.finished, timeout)
-        return float(ping.finished.result())
+        rate = ping.finished.result()
+        assert isinstance(rate, float)
+        return rate
     finally:
+        os.sched_setaffinity(0, saved)
         if proc is not None:
             proc.terminate()
             proc.wait(timeout=10)
