@@ -7,6 +7,8 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 export PYTHONDONTWRITEBYTECODE :=
 
+# This machine's pip configuration names local indexes that may not exist: drop those warnings only.
+PIPFILTER := { grep -v "^WARNING: Location 'file://" || true; }
 STAMP_DEPS := $(VENV)/.stamp-deps
 STAMP_MSGS := $(VENV)/.stamp-msgs
 STAMP_AMENT := $(VENV)/.stamp-ament
@@ -21,16 +23,17 @@ check-env:
 
 $(STAMP_DEPS): requirements.lock pyproject.toml | check-env
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --disable-pip-version-check -r requirements.lock
-	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
+	set -o pipefail; $(PY) -m pip install -q --disable-pip-version-check -r requirements.lock 2>&1 | $(PIPFILTER)
+	set -o pipefail; $(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation -e . 2>&1 | $(PIPFILTER)
 	@touch $@
 
 $(STAMP_MSGS): $(STAMP_DEPS) $(MSG_SRCS) tools/build_interfaces.py
 	$(PY) tools/build_interfaces.py
 	@touch $@
 
-$(STAMP_AMENT): $(STAMP_MSGS) tools/install_ament.py ntzcb_sim_node/setup.cfg amb_controller_node/setup.cfg ntzcb_sim_node/package.xml amb_controller_node/package.xml
+$(STAMP_AMENT): $(STAMP_MSGS) $(wildcard ntzcb_sim_node/ntzcb_sim_node/kernel.py ntzcb_sim_node/ntzcb_sim_node/contacts.py) tools/install_ament.py ntzcb_sim_node/setup.cfg amb_controller_node/setup.cfg ntzcb_sim_node/package.xml amb_controller_node/package.xml
 	$(PY) tools/install_ament.py
+	$(PY) -m ntzcb_sim_node.plant --warm-up
 	@touch $@
 
 demo: setup

@@ -26,6 +26,8 @@ from .statics import bias_currents, static_state
 step = K.step  # the pure numba stepping function: step(state, u, dt, support_mask, p, n_sub) -> new state
 pack_params = K.pack_params
 
+ABSURD_COMMAND = K.ADV_ABSURD_COMMAND  # PlantSim.advance warning bits
+PENETRATION = K.ADV_PENETRATION
 SUBSTEP_OMEGA_H = 0.5  # automatic substeps: largest |λ| * h <= this (RK4)
 _SHAPE = (N_COMMAND,)
 _LEVITATED = Support.levitated()
@@ -217,11 +219,14 @@ class PlantSim:
         self._x[:] = self._checked_state(state)
         self._sensors.invalidate()
 
-    def advance(self, u: np.ndarray | Sequence[float]) -> None:
+    def advance(self, u: np.ndarray | Sequence[float]) -> int:
         """Integrate [t_k, t_k+1) with the ZOH command ``u = [i_xb, i_yb, i_xa, i_ya]`` [A]; k += 1.
 
         Raises ``ValueError`` (nothing changed) for a wrong shape or a non-finite entry, and
         :class:`DivergenceError` (state and k unchanged) if the integration produced a non-finite state.
+        Returns the step's warnings: 0, or the bits ``ABSURD_COMMAND`` (an entry beyond
+        ``ABSURD_CURRENT_FACTOR`` x ``amb.current_limit``; applied saturated like any current) and
+        ``PENETRATION`` (a contact of the new state penetrates more than ``ntzcb.max_penetration``).
         """
         ua = u if type(u) is np.ndarray and u.dtype == np.float64 else np.asarray(u, dtype=np.float64)
         if ua.shape != _SHAPE:
@@ -230,8 +235,10 @@ class PlantSim:
         if code:
             if code == 1:
                 raise ValueError(f"command must be finite, got {ua.tolist()!r}")
-            raise DivergenceError(f"plant state became non-finite during step k={self.k} (t={self.t:.6f} s); "
-                                  f"last finite state kept")
+            if code == K.ADV_DIVERGED:
+                raise DivergenceError(f"plant state became non-finite during step k={self.k} (t={self.t:.6f} s); "
+                                      f"last finite state kept")
+        return code
 
     def sense(self) -> np.ndarray:
         """Sensor readings ``[xb, yb, xs, ys]`` [m] at t_k (see :mod:`.sensors`)."""
@@ -248,6 +255,10 @@ class PlantSim:
         xc, yc, thx, thy = self._x[:4].tolist()
         la, lb = self.params.rotor.la, self.params.rotor.lb
         return math.hypot(xc + la * thy, yc - la * thx), math.hypot(xc - lb * thy, yc + lb * thx)
+
+    def max_penetration(self) -> float:
+        """Largest penetration [m] of the contact laws that can carry force now (< 0: every contact open)."""
+        return float(K.max_penetration(self._x, self._p))
 
     def outputs(self) -> PlantOutputs:
         """Contact, magnet and AMB forces at t_k (see :class:`PlantOutputs`)."""
@@ -268,3 +279,24 @@ class PlantSim:
         dx = np.zeros(N_STATE)
         K.rhs(self._x, us, int(self._iw[K.IW_MASK]), self._p, dx)
         return dx
+
+
+def warm_up() -> float:
+    """Compile (or load from numba's cache) every kernel the plant uses; return the seconds it took."""
+    import time
+
+    t0 = time.perf_counter()
+    sim = PlantSim(PlantParams(), support=Support.levitated())
+    sim.sense()
+    sim.advance(bias_currents(sim.params, sim.support))
+    sim.outputs()
+    sim.derivative()
+    sim.true_measurement()
+    return time.perf_counter() - t0
+
+
+if __name__ == "__main__":
+    import sys
+
+    if sys.argv[1:] == ["--warm-up"]:
+        print(f"numba kernels ready in {warm_up():.1f} s")

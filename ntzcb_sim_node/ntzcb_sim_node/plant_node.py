@@ -34,6 +34,7 @@ from msgs_config.msg import CoilCurrentCommand, FailureEvent, PlantState, RotorD
 from .config import RunConfig
 from .faults import FailureSpec, check_failure
 from .loop import PlantLoop, Sample
+from .plant import warm_up
 from .ros_util import (
     EVENT_QOS,
     LOOP_QOS,
@@ -98,8 +99,9 @@ class PlantNode(Node):
         self._watchdog = self.create_timer(0.05, self._check_watchdog) if self.mode != "free" else None
         self._free_timer: Any = None
         self._last_tick = 0.0
-        self.get_logger().info(f"plant ready ({self.mode}, {self.rate:g} Hz, {self.cfg.sim.initial_support}); "
-                               "waiting for the controller")
+        warm = warm_up()  # compile/load the numba kernels now, not inside the timed run
+        self.get_logger().info(f"plant ready ({self.mode}, {self.rate:g} Hz, {self.cfg.sim.initial_support}, "
+                               f"kernels {warm:.1f} s); waiting for the controller")
 
     # ---------------------------------------------------------------- start
     def _try_start(self) -> None:
