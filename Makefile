@@ -49,6 +49,10 @@ test: lint
 bench: setup
 	$(VENV)/bin/ntzcb-sil bench
 
+# Figs. 3a/3b/4 of the paper, the ROS-vs-batch bench, docs/figures/*.png and docs/paper-comparison.md
+paper: setup
+	$(VENV)/bin/ntzcb-sil paper --out docs/figures --doc docs/paper-comparison.md --bench
+
 lock:
 	$(PY) -m pip install -q -r requirements.in
 	$(PY) tools/lock.py

@@ -36,6 +36,7 @@ PLUGIN_MODULES = (
     "ntzcb_sil.diff",  # diff BAG_A BAG_B
     "ntzcb_sil.rerun",  # rerun BAG
     "ntzcb_sil.report",  # report BAG
+    "ntzcb_sil.repair",  # repair BAG (after a killed recorder)
     "ntzcb_sil.sweep",  # sweep SCENARIO --grid ...
     "ntzcb_sil.paper",  # paper (Fig. 3 / Fig. 4 studies)
     "ntzcb_sil.bench",  # bench
@@ -98,6 +99,7 @@ def cmd_run(args: argparse.Namespace, name: str | None = None, sets: dict[str, A
 
     sc = scen.load(name or args.scenario)
     cfg = scen.resolve(sc, sets if sets is not None else scen.parse_sets(args.sets), args.duration)
+    scen.preflight(cfg)  # before any file or process exists
     bag = None if getattr(args, "no_bag", False) else (args.bag or default_bag_dir(sc.name))
     if bag is not None and bag.exists():
         raise ConfigError("--bag", str(bag), "exists already (bags are never overwritten; choose another path)")
@@ -140,7 +142,9 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.cmd == "check":
             cfg = scen.resolve(scen.load(args.scenario), scen.parse_sets(args.sets), args.duration)
+            report = scen.preflight(cfg)
             print(f"ok: {len(cfg.flat)} parameters valid; failures: {cfg.failures()}")
+            print(f"{'' if report.stable else 'WARNING (controller.force): '}{report.message()}")
             return 0
         if args.cmd == "run":
             return cmd_run(args)
@@ -148,9 +152,16 @@ def main(argv: list[str] | None = None) -> int:
         if handler is not None:
             return int(handler(args))
         if args.cmd == "demo":
-            ns = argparse.Namespace(bag=None, no_bag=False, storage="mcap", in_process=False, timeout=600.0,
-                                    duration=None)
-            return cmd_run(ns, name="amb_failure", sets={"rotor.speed_rpm": 30000.0})
+            from .run import default_bag_dir
+
+            ns = argparse.Namespace(bag=default_bag_dir("amb_failure"), no_bag=False, storage="mcap",
+                                    in_process=False, timeout=600.0, duration=None)
+            code = cmd_run(ns, name="amb_failure", sets={"rotor.speed_rpm": 30000.0})
+            if code == 0:
+                from .report import write_report
+
+                print(f"report: {write_report(ns.bag, ns.bag / 'report')}")
+            return code
     except ConfigError as e:
         print(f"ntzcb-sil: error: {e}", file=sys.stderr)
         return 2

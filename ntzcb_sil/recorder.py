@@ -3,27 +3,37 @@
 * Serialized messages go straight to the writer (no deserialize/serialize round trip).
 * The bag's log time of every message is its simulation time (``header.stamp``; for ``/clock`` the clock),
   read from the first bytes of the CDR payload, so bags are deterministic and replay in simulation time.
-* Message definitions are embedded (MCAP schemas), so any rosbag2/MCAP reader decodes them without our
-  package. The run configuration goes into the bag metadata (``custom_data``).
-* ``/sensors/displacement`` sequence numbers are checked: any gap is counted and reported.
+* Message definitions are embedded (MCAP schemas / sqlite3 ``schema`` table), so any rosbag2/MCAP reader
+  decodes them without our package.
+* The run configuration is in the bag twice: ``custom_data`` of ``metadata.yaml`` (and of the MCAP
+  metadata record) and the ``/run/config`` topic (``std_msgs/msg/String``, JSON, log time 0), which is
+  the first message written and reaches the disk at once. See docs/bags.md for the keys.
+* Bounded loss on SIGKILL: the MCAP chunk is closed and flushed to the OS every ``chunk_bytes`` of records
+  and at least every ``flush_period`` wall seconds (sqlite3: a commit). A killed recorder loses at most that
+  open chunk; ``ntzcb-sil repair BAG`` rebuilds a complete bag from what reached the file.
+* Sequence numbers and counts are accounted (:mod:`ntzcb_sil.record_stats`); gaps are reported.
 """
 
 from __future__ import annotations
 
-import struct
-from dataclasses import dataclass, field
+import json
+import time
 from pathlib import Path
 from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
 
 from msgs_config.msg import CoilCurrentCommand, FailureEvent, PlantState, RotorDisplacement
+from ntzcb_sim_node.intra import IntraBus
+from ntzcb_sim_node.ros_env import apply_ros_env_defaults
 from ntzcb_sim_node.ros_util import (
     EVENT_QOS,
     LOOP_QOS,
@@ -34,6 +44,12 @@ from ntzcb_sim_node.ros_util import (
     TOPIC_STATE,
 )
 
+from .bagformat import CHUNK_BYTES, CONFIG_TYPE, FLUSH_PERIOD, JSON_KEYS, TOPIC_CONFIG
+from .cdr_peek import cdr_string, header_seq, stamp_ns
+from .record_stats import RecordStats
+
+READY_SETTLE = 0.3  # [wall s] the recorder's subscriptions stay matched this long before recorder_ready
+
 CUSTOM_TYPES = ("RotorDisplacement", "CoilCurrentCommand", "PlantState", "FailureEvent")
 RECORDED = (
     (TOPIC_SENSORS, RotorDisplacement, "msgs_config/msg/RotorDisplacement", LOOP_QOS),
@@ -42,9 +58,11 @@ RECORDED = (
     (TOPIC_EVENTS, FailureEvent, "msgs_config/msg/FailureEvent", EVENT_QOS),
     (TOPIC_CLOCK, Clock, "rosgraph_msgs/msg/Clock", LOOP_QOS),
 )
+_RECORD_OVERHEAD = 31  # bytes of an MCAP message record beyond the payload
 
 
 def msg_dir() -> Path:
+    apply_ros_env_defaults()
     return Path(get_package_share_directory("msgs_config")) / "msg"
 
 
@@ -58,112 +76,182 @@ def typestore() -> Typestore:
     return ts
 
 
-def stamp_ns(raw: bytes) -> int:
-    """Nanoseconds of the leading builtin_interfaces/Time (header.stamp or Clock.clock) of a CDR message."""
-    sec, nsec = struct.unpack_from("<iI", raw, 4)
-    return sec * 1_000_000_000 + nsec
-
-
-def sensor_seq(raw: bytes) -> int:
-    """``seq`` of a serialized RotorDisplacement (after header.stamp and header.frame_id)."""
-    (slen,) = struct.unpack_from("<I", raw, 12)
-    rel = 12 + slen  # offset in the payload after the 4-byte encapsulation header
-    align = 8 if raw[1] in (0, 1) else 4  # XCDR1 aligns 8-byte primitives to 8, XCDR2 to 4
-    rel = (rel + align - 1) // align * align
-    (seq,) = struct.unpack_from("<Q", raw, 4 + rel)
-    return int(seq)
-
-
-@dataclass
-class RecordStats:
-    messages: dict[str, int] = field(default_factory=dict)
-    sensor_first: int = -1
-    sensor_last: int = -1
-    gaps: int = 0
-    missing: int = 0
-    out_of_order: int = 0
-
-    def check_sensor(self, seq: int) -> None:
-        if self.sensor_first < 0:
-            self.sensor_first = seq
-        elif seq <= self.sensor_last:
-            self.out_of_order += 1
-            return
-        elif seq != self.sensor_last + 1:
-            self.gaps += 1
-            self.missing += seq - self.sensor_last - 1
-        self.sensor_last = seq
-
-
 class BagRecorder:
-    """A rosbags writer with one connection per recorded topic."""
+    """A rosbags writer with one connection per recorded topic, bounded buffering, and accounting."""
 
-    def __init__(self, path: Path, storage: str = "mcap") -> None:
+    def __init__(self, path: Path, storage: str = "mcap", chunk_bytes: int = CHUNK_BYTES,
+                 flush_period: float = FLUSH_PERIOD, topics: tuple[tuple[str, str], ...] | None = None) -> None:
         plugin = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}.get(storage)
         if plugin is None:
             raise ValueError(f"storage '{storage}' unknown (mcap | sqlite3)")
         self.path = path
+        self.storage = storage
+        self.chunk_bytes = chunk_bytes
+        self.flush_period = flush_period
         self.ts = typestore()
         self.writer = Writer(path, version=9, storage_plugin=plugin)
         self.writer.open()
+        wanted = topics if topics is not None else tuple((t, name) for t, _c, name, _q in RECORDED)
         self.conns = {topic: self.writer.add_connection(topic, msgtype, typestore=self.ts)
-                      for topic, _t, msgtype, _q in RECORDED}
+                      for topic, msgtype in (*wanted, (TOPIC_CONFIG, CONFIG_TYPE))}
+        conn = getattr(self.writer.storage, "conn", None)
+        if conn is not None:  # sqlite3: commits reach the OS without fsync (survive SIGKILL, not power loss)
+            conn.commit()
+            conn.execute("PRAGMA synchronous=OFF")
         self.stats = RecordStats()
+        self.timeline: list[dict[str, Any]] = []
+        self.problems: list[str] = []
+        self.config_json = ""
         self.closed = False
+        self._pending = 0
+        self._last_flush = time.monotonic()
 
-    def write(self, topic: str, raw: bytes) -> None:
+    # ------------------------------------------------------------------ hot path
+    def write(self, topic: str, raw: bytes, log_time: int | None = None) -> None:
+        """Append one serialized message; its log time is its stamp unless given."""
         if self.closed:
             return
-        self.writer.write(self.conns[topic], stamp_ns(raw), raw)
-        self.stats.messages[topic] = self.stats.messages.get(topic, 0) + 1
+        self.writer.write(self.conns[topic], stamp_ns(raw) if log_time is None else log_time, raw)
+        messages = self.stats.messages
+        messages[topic] = messages.get(topic, 0) + 1
+        self._pending += len(raw) + _RECORD_OVERHEAD
+        if self._pending >= self.chunk_bytes:
+            self.flush()
 
+    # ------------------------------------------------------------------ durability
+    def flush(self) -> None:
+        """Put everything written so far into the file (MCAP: close the chunk; sqlite3: commit)."""
+        storage: Any = self.writer.storage
+        if self.closed or storage is None:
+            return
+        chunk = getattr(storage, "chunk", None)
+        if chunk is not None:  # rosbags McapWriter: a PendingChunk in memory until closed
+            if chunk.bio.tell():
+                storage.close_chunk()
+            storage.bio.flush()
+        conn = getattr(storage, "conn", None)
+        if conn is not None:  # rosbags Sqlite3Writer: one transaction until close
+            conn.commit()
+        self._pending = 0
+        self._last_flush = time.monotonic()
+        self.stats.flushes += 1
+
+    def flush_if_due(self) -> None:
+        """Flush if something is pending and the last flush is ``flush_period`` old (a timer calls this)."""
+        if self._pending and time.monotonic() - self._last_flush >= self.flush_period:
+            self.flush()
+
+    # ------------------------------------------------------------------ metadata
     def set_metadata(self, key: str, value: str) -> None:
         self.writer.set_custom_data(key, value)
 
-    def close(self) -> None:
-        if not self.closed:
-            self.closed = True
-            self.writer.close()
+    def set_run_config(self, meta: dict[str, str]) -> None:
+        """Record the run configuration: custom_data keys and the ``/run/config`` message (flushed now)."""
+        for k, v in meta.items():
+            self.writer.set_custom_data(k, v)
+        doc = {k: (json.loads(v) if k in JSON_KEYS else v) for k, v in meta.items()}
+        self.config_json = json.dumps(doc, sort_keys=True)
+        self.write(TOPIC_CONFIG, cdr_string(self.config_json), log_time=0)
+        self.flush()
+
+    def note_event(self, raw: bytes) -> FailureEvent:
+        """Decode an event (rare) into the failure timeline kept in the bag's metadata."""
+        msg = deserialize_message(raw, FailureEvent)
+        self.timeline.append({"id": msg.id, "kind": msg.kind, "target": msg.target, "t_apply": msg.t_apply,
+                              "duration": msg.duration, "value": msg.value, "source": msg.source,
+                              "stamp": msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9,
+                              **({} if msg.kind == "run_complete" else {"detail": msg.detail})})
+        return msg
+
+    def close(self, summary: dict[str, Any] | None = None, params: dict[str, Any] | None = None,
+              interrupted: bool = False) -> list[str]:
+        """Account for the run, store the accounting and timeline in custom_data, close. Returns problems."""
+        if self.closed:
+            return self.problems
+        self.problems = self.stats.accounting(None if interrupted else summary, params or {})
+        self.writer.set_custom_data("record_stats", self.stats.to_json())
+        self.writer.set_custom_data("record_complete", "false" if self.problems else "true")
+        if interrupted:
+            self.writer.set_custom_data("interrupted", "true")
+        self.writer.set_custom_data("timeline", json.dumps(self.timeline, sort_keys=True))
+        self.closed = True
+        self.writer.close()
+        return self.problems
 
 
 class RecorderNode(Node):
     """Subscribes raw to every recorded topic and hands the bytes to a :class:`BagRecorder`."""
 
-    def __init__(self, recorder: BagRecorder, context: Context | None = None, name: str = "recorder") -> None:
+    def __init__(self, recorder: BagRecorder, context: Context | None = None, name: str = "recorder",
+                 bus: IntraBus | None = None) -> None:
         super().__init__(name, context=context)
         self.recorder = recorder
         self.run_complete: str | None = None
+        # Composed in-process, the loop topics come from the intra-process bus (ntzcb_sim_node.intra).
+        self.on_bus = set() if bus is None else {TOPIC_SENSORS, TOPIC_COMMAND, TOPIC_STATE, TOPIC_CLOCK}
+        for topic in self.on_bus:
+            assert bus is not None
+            bus.subscribe(topic, self._callback(topic))
         self.subs = {topic: self.create_subscription(msg_type, topic, self._callback(topic), qos, raw=True)
-                     for topic, msg_type, _name, qos in RECORDED}
+                     for topic, msg_type, _name, qos in RECORDED if topic not in self.on_bus}
         self.ready = False
         self._events_pub = self.create_publisher(FailureEvent, TOPIC_EVENTS, EVENT_QOS)
+        self._matched_since: float | None = None
         self._ready_timer = self.create_timer(0.01, self._check_ready)
+        self._flush_timer = self.create_timer(recorder.flush_period, recorder.flush_if_due)
+        self._config_pub = self.create_publisher(String, TOPIC_CONFIG, EVENT_QOS)
+        if recorder.config_json:
+            self._config_pub.publish(String(data=recorder.config_json))
 
     def _check_ready(self) -> None:
-        """Once every recorded topic has its publishers matched, tell the plant (``recorder_ready``)."""
+        """Once every recorded topic has its publishers matched, tell the plant (``recorder_ready``).
+
+        The counts are this side's matches (our readers found the writers); the writers find our readers
+        through their own discovery, usually within milliseconds but later on a loaded machine (a
+        controller that had not yet matched us lost its first commands). So the condition must hold for
+        ``READY_SETTLE`` seconds first; the end-of-run accounting still catches anything lost."""
         need = {TOPIC_SENSORS: 1, TOPIC_COMMAND: 1, TOPIC_STATE: 1, TOPIC_CLOCK: 1, TOPIC_EVENTS: 2}
-        if all(self.subs[t].get_publisher_count() >= n for t, n in need.items()):
+        if not all(self.subs[t].get_publisher_count() >= n for t, n in need.items() if t in self.subs):
+            self._matched_since = None
+            return
+        now = time.monotonic()
+        if self._matched_since is None:
+            self._matched_since = now
+        if now - self._matched_since >= READY_SETTLE:
             self._ready_timer.cancel()
             self.ready = True
             msg = FailureEvent(kind="recorder_ready", source="recorder", detail="all recorded topics matched")
             self._events_pub.publish(msg)
 
+    def drained(self, summary: dict[str, Any]) -> bool:
+        """Whether the bag holds everything the plant's end-of-run ``summary`` says it published/received."""
+        got = self.recorder.stats.messages
+        return (self.run_complete is not None
+                and got.get(TOPIC_SENSORS, 0) >= int(summary.get("steps", 0))
+                and got.get(TOPIC_COMMAND, 0) >= int(summary.get("commands", 0)))
+
     def _callback(self, topic: str) -> Any:
         rec = self.recorder
         if topic == TOPIC_SENSORS:
+            check, write = rec.stats.sensors.add, rec.write
+
             def on_sensor(raw: bytes) -> None:
-                rec.stats.check_sensor(sensor_seq(raw))
-                rec.write(topic, raw)
+                check(header_seq(raw))
+                write(topic, raw)
             return on_sensor
+        if topic == TOPIC_COMMAND:
+            check_cmd, write = rec.stats.commands.add, rec.write
+
+            def on_command(raw: bytes) -> None:
+                check_cmd(header_seq(raw))
+                write(topic, raw)
+            return on_command
         if topic == TOPIC_EVENTS:
             def on_event(raw: bytes) -> None:
                 rec.write(topic, raw)
-                if b"run_complete" in raw:
-                    from rclpy.serialization import deserialize_message
-
-                    msg = deserialize_message(raw, FailureEvent)
-                    if msg.kind == "run_complete":
-                        self.run_complete = msg.detail
+                msg = rec.note_event(raw)
+                if msg.kind == "run_complete":
+                    self.run_complete = msg.detail
             return on_event
 
         def on_raw(raw: bytes) -> None:

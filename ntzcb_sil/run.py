@@ -29,14 +29,22 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
+from msgs_config.msg import FailureEvent
 from ntzcb_sim_node.config import RunConfig, Value, nested
+from ntzcb_sim_node.intra import IntraBus
 from ntzcb_sim_node.ros_env import apply_ros_env_defaults
-from ntzcb_sim_node.ros_util import make_executor
+from ntzcb_sim_node.ros_util import EVENT_QOS, TOPIC_EVENTS, TOPIC_SENSORS, make_executor
 
 from .recorder import BagRecorder, RecorderNode, RecordStats
+from .scenario import preflight
 
 EXECUTABLES = (("ntzcb_sim_node", "plant"), ("amb_controller_node", "controller"),
                ("ntzcb_sim_node", "failure_injector"))
+
+
+# Callbacks processed between two checks of the run loop (signals, end, dead peers): at most
+# SPIN_BATCH * 5 ms of latency for those checks.
+SPIN_BATCH = 50
 
 
 class RunError(RuntimeError):
@@ -76,6 +84,19 @@ def overrides(flat: dict[str, Value], prefixes: tuple[str, ...]) -> list[Paramet
     return [Parameter(k, value=v) for k, v in flat.items() if k.startswith(prefixes) and v != []]
 
 
+class EndWatcher(Node):
+    """Without a recorder: listens on /events for the plant's ``run_complete`` summary."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__("run_watcher", context=context)
+        self.run_complete: str | None = None
+        self.create_subscription(FailureEvent, TOPIC_EVENTS, self._on_event, EVENT_QOS)
+
+    def _on_event(self, msg: FailureEvent) -> None:
+        if msg.kind == "run_complete" and msg.source == "plant":
+            self.run_complete = msg.detail
+
+
 class _Stop:
     """SIGINT/SIGTERM set a flag; the run loop then ends and closes everything."""
 
@@ -97,8 +118,12 @@ class _Stop:
 
 
 def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool = False, storage: str = "mcap",
-              wall_timeout: float | None = None, quiet: bool = False) -> RunResult:
-    """Run one scenario configuration; record to ``bag`` (None: no bag). Returns the result."""
+              wall_timeout: float | None = None, quiet: bool = False, intra: bool = True) -> RunResult:
+    """Run one scenario configuration; record to ``bag`` (None: no bag). Returns the result.
+
+    In-process, the loop topics travel over the intra-process bus (``intra=True``, the default) or, with
+    ``intra=False``, over DDS between the composed nodes.
+    """
     apply_ros_env_defaults()
     flat = dict(cfg.flat)
     flat["sim.min_subscribers"] = 2 if bag is not None else 1
@@ -109,13 +134,13 @@ def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool 
             "rate_hz": str(cfg.pid.rate_hz), "in_process": str(in_process),
             "parameters": json.dumps(flat, sort_keys=True), "failures": json.dumps(cfg.failures()),
             "seed": str(cfg.plant.sensor.seed)}
+    preflight(cfg)  # an unstable loop (unless controller.force) is a ConfigError before any file exists
     tmp = Path(tempfile.mkdtemp(prefix="ntzcb-run-"))
     params_path = tmp / "params.yaml"
     params_path.write_text(params_file_text(flat))
     recorder = BagRecorder(bag, storage) if bag is not None else None
     if recorder is not None:
-        for k, v in meta.items():
-            recorder.set_metadata(k, v)
+        recorder.set_run_config(meta)
     context = Context()
     rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
     procs: dict[str, subprocess.Popen[bytes]] = {}
@@ -124,97 +149,144 @@ def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool 
     try:
         with _Stop() as stop:
             executor = make_executor(context)
-            rec_node = RecorderNode(recorder, context=context) if recorder is not None else None
+            # Free-running is for latency studies: it keeps the DDS path even in-process.
+            bus = IntraBus() if in_process and intra and cfg.sim.time_mode != "free" else None
+            rec_node = RecorderNode(recorder, context=context, bus=bus) if recorder is not None else None
             if rec_node is not None:
                 nodes.append(rec_node)
             plant: Any = None
+            watcher: EndWatcher | None = None
             if in_process:
                 from amb_controller_node.controller_node import CONTROLLER_PREFIXES, ControllerNode
                 from ntzcb_sim_node.failure_injector_node import FailureInjectorNode
                 from ntzcb_sim_node.plant_node import PLANT_PREFIXES, PlantNode
 
-                plant = PlantNode(context, overrides(flat, PLANT_PREFIXES))
-                nodes += [plant, ControllerNode(context, overrides(flat, CONTROLLER_PREFIXES)),
+                plant = PlantNode(context, overrides(flat, PLANT_PREFIXES), bus=bus)
+                nodes += [plant, ControllerNode(context, overrides(flat, CONTROLLER_PREFIXES), bus=bus),
                           FailureInjectorNode(context, overrides(flat, ("failure.",)))]
             else:
                 procs = _spawn(params_path, tmp)
+                if rec_node is None:
+                    watcher = EndWatcher(context)
+                    nodes.append(watcher)
             for n in nodes:
                 executor.add_node(n)
             t0 = time.monotonic()
             done_at: float | None = None
+            ended: set[str] = set()
             while True:
-                executor.spin_once(timeout_sec=0.05)
+                for _ in range(SPIN_BATCH):  # checks below cost more than a callback: batch them
+                    executor.spin_once(timeout_sec=0.005)
                 if stop.signum:
                     result.interrupted = True
                     result.problems.append(f"interrupted by signal {signal.Signals(stop.signum).name}")
                     break
                 finished = (plant.finished.done() if plant is not None
-                            else (rec_node is not None and rec_node.run_complete is not None))
-                if not in_process and rec_node is None and procs["plant"].poll() is not None:
-                    finished = True
+                            else (rec_node is not None and rec_node.run_complete is not None)
+                            or (watcher is not None and watcher.run_complete is not None))
                 if finished and done_at is None:
                     done_at = time.monotonic()
                 if done_at is not None and _drained(recorder, plant, rec_node, done_at):
                     break
-                dead = [n for n, p in procs.items() if p.poll() is not None and not (n == "plant" and finished)]
-                if dead:
-                    for _ in range(20):  # collect what is still in flight
+                gone = [n for n, p in procs.items() if p.poll() is not None and n not in ended]
+                if gone and not finished:
+                    for _ in range(20):  # collect what is still in flight (a plant's last events)
                         executor.spin_once(timeout_sec=0.01)
-                    result.problems.append(f"process '{dead[0]}' exited early with code {procs[dead[0]].returncode}")
+                    finished = (plant is None and rec_node is not None and rec_node.run_complete is not None) or (
+                        watcher is not None and watcher.run_complete is not None)
+                    for exe in gone if not finished else ():
+                        result.problems.append(f"process '{exe}' {exit_text(procs[exe].returncode)} before the "
+                                               "end of the run")
+                ended.update(gone)
+                # A dead plant ends the run; a dead controller or injector mid-run does not: the plant's watchdog
+                # handles a silent controller as an AMB failure (recorded), and the run goes on to its end.
+                running = recorder is not None and recorder.stats.messages.get(TOPIC_SENSORS, 0) > 0
+                if gone and not finished and ("plant" in ended or not running):
                     break
                 if wall_timeout is not None and time.monotonic() - t0 > wall_timeout:
                     result.problems.append(f"wall-clock timeout after {wall_timeout:.0f} s")
                     break
+            for exe, proc in procs.items():  # peers that ended before being asked to (the plant: not its end)
+                if exe not in ended and exe != "plant" and proc.poll() is not None:
+                    result.problems.append(f"process '{exe}' {exit_text(proc.returncode)} before the end of the run")
             if plant is not None and plant.summary:
                 result.summary = dict(plant.summary)
             elif rec_node is not None and rec_node.run_complete:
                 result.summary = json.loads(rec_node.run_complete)
+            elif watcher is not None and watcher.run_complete:
+                result.summary = json.loads(watcher.run_complete)
+            if result.summary.get("timeouts"):
+                result.problems.append("the plant's watchdog presumed the controller dead (controller_timeout): the "
+                                       "left end went to the catcher bearing and the run went on uncontrolled")
     finally:
         _stop_procs(procs, result)
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=context)
         if recorder is not None:
-            recorder.close()
+            recorder.set_metadata("run_problems", json.dumps(result.problems))  # a dead peer, a signal, ...
+            result.problems += recorder.close(result.summary, flat, interrupted=result.interrupted)
         result.logs = {p.stem: p.read_text(errors="replace") for p in tmp.glob("*.log")}
         if bag is not None and bag.exists():
             shutil.copy(params_path, bag / "params.yaml")
             for p in tmp.glob("*.log"):
                 shutil.copy(p, bag / p.name)
         shutil.rmtree(tmp, ignore_errors=True)
-    if recorder is not None and result.summary and not result.interrupted:
-        st = recorder.stats
-        expected = int(result.summary.get("steps", 0))
-        got = st.messages.get("/sensors/displacement", 0)
-        if st.missing or st.out_of_order or got != expected:
-            result.problems.append(f"DATA LOSS: recorded {got} of {expected} sensor samples "
-                                   f"({st.gaps} gap(s), {st.missing} missing, {st.out_of_order} out of order)")
     if not result.summary and not result.problems:
         result.problems.append("the plant did not report the end of the run")
     return result
 
 
 def _drained(recorder: BagRecorder | None, plant: Any, rec_node: RecorderNode | None, done_at: float) -> bool:
-    """After the plant's end, wait (up to 2 s) until the recorder holds every sensor sample."""
-    if recorder is None:
+    """After the plant's end, wait (up to 2 s) until the recorder holds all the plant published/received."""
+    if recorder is None or rec_node is None:
         return True
     if time.monotonic() - done_at > 2.0:
         return True
-    summary = plant.summary if plant is not None else json.loads(rec_node.run_complete or "{}") if rec_node else {}
-    steps = int(summary.get("steps", 0))
-    return recorder.stats.messages.get("/sensors/displacement", 0) >= steps
+    summary = plant.summary if plant is not None else json.loads(rec_node.run_complete or "{}")
+    return rec_node.drained(summary)
+
+
+def loop_cpus() -> set[int] | None:
+    """CPUs for the two ends of the lockstep loop (plant, controller): one shared core.
+
+    Cross-core wake-ups are slow on these VMs; with both ends on one core a round trip costs about half
+    (measured by ``ntzcb-sil bench``). ``NTZCB_LOOP_CPU=none`` disables the pinning, ``NTZCB_LOOP_CPU=N``
+    picks core N; the default is the last core when there are at least two.
+    """
+    choice = os.environ.get("NTZCB_LOOP_CPU", "auto")
+    avail = sorted(os.sched_getaffinity(0))
+    if choice == "none" or len(avail) < 2:
+        return None
+    if choice == "auto":
+        return {avail[-1]}
+    return {int(choice)}
 
 
 def _spawn(params_path: Path, logdir: Path) -> dict[str, subprocess.Popen[bytes]]:
     procs: dict[str, subprocess.Popen[bytes]] = {}
     env = dict(os.environ)
+    cpus = loop_cpus()
     for pkg, exe in EXECUTABLES:
         path = Path(get_package_prefix(pkg)) / "lib" / pkg / exe
         log = open(logdir / f"{exe}.log", "wb")
+        pin = cpus if cpus is not None and exe in ("plant", "controller") else None
         procs[exe] = subprocess.Popen([str(path), "--ros-args", "--params-file", str(params_path)],
-                                      stdout=log, stderr=subprocess.STDOUT, env=env)
+                                      stdout=log, stderr=subprocess.STDOUT, env=env,
+                                      preexec_fn=(lambda c=pin: os.sched_setaffinity(0, c)) if pin else None)
         log.close()
     return procs
+
+
+def exit_text(code: int) -> str:
+    """How a peer process ended, for the run's problem list."""
+    if code < 0:
+        return f"was killed by {signal.Signals(-code).name}"
+    if code == 0:
+        return "exited (code 0: stopped by SIGINT/SIGTERM?)"
+    if code == 2:
+        return "exited with code 2 (bad configuration: see its log)"
+    return f"exited with code {code} (crashed: see its log)"
 
 
 def _stop_procs(procs: dict[str, subprocess.Popen[bytes]], result: RunResult) -> None:

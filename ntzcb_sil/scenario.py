@@ -11,12 +11,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
 from ntzcb_sim_node.config import ConfigError, RunConfig, flatten, validate
+
+if TYPE_CHECKING:
+    from amb_controller_node.stability import StabilityReport
 
 SCENARIO_KEYS = ("name", "description", "parameters")
 REPO_SCENARIOS = Path(__file__).resolve().parent.parent / "msgs_config" / "scenarios"
@@ -104,6 +107,15 @@ def parse_sets(items: list[str]) -> dict[str, Any]:
         key, value = item.split("=", 1)
         out[key.strip()] = parse_value(value.strip())
     return out
+
+
+def preflight(cfg: RunConfig, source: str = "stability check") -> StabilityReport:
+    """The checks beyond the schema, before anything starts: the closed loop must be stable at
+    ``controller.rate_hz`` / ``sim.delay_samples`` for both supports (unless ``controller.force``).
+    Raises :class:`ConfigError` on ``controller.rate_hz`` with the growth rates and the minimum stable rate."""
+    from amb_controller_node.stability import require_stable
+
+    return require_stable(cfg.plant, cfg.pid, cfg.sim.delay_samples, cfg.controller.force, source)
 
 
 def resolve(scenario: Scenario, sets: dict[str, Any], duration: float | None = None) -> RunConfig:

@@ -19,11 +19,13 @@ def _cfg(name: str, **sets: object):  # type: ignore[no-untyped-def]
     return scen.resolve(scen.load(name), {k.replace("__", "."): v for k, v in sets.items()})
 
 
-@pytest.mark.parametrize("in_process", [True, False], ids=["in-process", "cross-process"])
-def test_paper_ntzcb_lockstep_bit_identical_to_pure_core(tmp_path: Path, ros_domain: int, in_process: bool) -> None:
+@pytest.mark.parametrize(("in_process", "intra"), [(True, True), (True, False), (False, False)],
+                         ids=["in-process-intra-bus", "in-process-dds", "cross-process"])
+def test_paper_ntzcb_lockstep_bit_identical_to_pure_core(tmp_path: Path, ros_domain: int, in_process: bool,
+                                                         intra: bool) -> None:
     cfg = _cfg("paper_ntzcb", sim__duration=0.02)
     ref = run_batch(cfg)
-    res = run_graph(cfg, "paper_ntzcb", tmp_path / "bag", in_process=in_process, wall_timeout=120)
+    res = run_graph(cfg, "paper_ntzcb", tmp_path / "bag", in_process=in_process, wall_timeout=120, intra=intra)
     assert res.ok, res.problems
     bag = read_bag(tmp_path / "bag")
     n = len(ref.t)

@@ -13,6 +13,7 @@ The PID gains ``controller.kp/ki/kd/tau_d`` can be changed while running (``ros2
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -22,7 +23,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from msgs_config.msg import CoilCurrentCommand, FailureEvent, RotorDisplacement
-from ntzcb_sim_node.config import ConfigError, RunConfig
+from ntzcb_sim_node.config import RunConfig
+from ntzcb_sim_node.intra import DdsMirror, IntraBus
 from ntzcb_sim_node.loop import controller_offsets, initial_support
 from ntzcb_sim_node.ros_util import (
     EVENT_QOS,
@@ -36,29 +38,36 @@ from ntzcb_sim_node.ros_util import (
 from ntzcb_sim_node.wire import decode_sensor, encode_command
 
 from .loop import ControllerLoop
-from .stability import StabilityReport, check_stability
+from .stability import StabilityReport, check_stability, require_stable
 
 CONTROLLER_PREFIXES = ("rotor.", "amb.", "ntzcb.", "sensor.", "sim.", "controller.")
 
 
 class ControllerNode(Node):
     def __init__(self, context: Context | None = None, overrides: list[Parameter] | None = None,
-                 name: str = "controller") -> None:
+                 name: str = "controller", bus: IntraBus | None = None) -> None:
         super().__init__(name, context=context, parameter_overrides=overrides or [])
         self.cfg: RunConfig = load_config(self, CONTROLLER_PREFIXES)
-        self.report: StabilityReport = check_stability(self.cfg.plant, self.cfg.pid, self.cfg.sim.delay_samples)
+        self.report: StabilityReport = require_stable(self.cfg.plant, self.cfg.pid, self.cfg.sim.delay_samples,
+                                                      self.cfg.controller.force, f"node '{name}'")
         if not self.report.stable:
-            msg = self.report.message()
-            if not self.cfg.controller.force:
-                raise ConfigError("controller.rate_hz", self.cfg.pid.rate_hz,
-                                  f"{msg}; set controller.force:=true to run anyway", f"node '{name}'")
-            self.get_logger().warning(f"{msg} (running anyway: controller.force)")
+            self.get_logger().warning(f"{self.report.message()} (running anyway: controller.force)")
         else:
             self.get_logger().info(self.report.message())
         self.core = ControllerLoop(self.cfg.pid, controller_offsets(self.cfg),
                                    left_active=initial_support(self.cfg).left_amb)
         self.pub = self.create_publisher(CoilCurrentCommand, TOPIC_COMMAND, LOOP_QOS)
-        self.create_subscription(RotorDisplacement, TOPIC_SENSORS, self._on_sample, LOOP_QOS, raw=True)
+        self._send: Callable[[bytes], None] = self.pub.publish
+        if bus is None:
+            self.create_subscription(RotorDisplacement, TOPIC_SENSORS, self._on_sample, LOOP_QOS, raw=True)
+        else:  # composed in-process with the plant: see ntzcb_sim_node.intra
+            bus.subscribe(TOPIC_SENSORS, self._on_sample)
+            mirror = DdsMirror(self, self.pub)
+
+            def send(raw: bytes) -> None:
+                bus.publish(TOPIC_COMMAND, raw)
+                mirror.publish(raw)
+            self._send = send
         self.create_subscription(FailureEvent, TOPIC_EVENTS, self._on_event, EVENT_QOS)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.bad_samples = 0
@@ -79,7 +88,7 @@ class ControllerNode(Node):
         if u is None:
             return
         a, b, c, d = u.tolist()
-        self.pub.publish(encode_command(ns, seq, a, b, c, d, self.core.left_active))
+        self._send(encode_command(ns, seq, a, b, c, d, self.core.left_active))
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         gains: dict[str, Any] = {}

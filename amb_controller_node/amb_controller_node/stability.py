@@ -50,3 +50,21 @@ def check_stability(plant: PlantParams, pid: PidParams, delay_samples: int) -> S
         if g > GROWTH_TOL:
             min_rate[name] = min_stable_rate(plant, support, replace(pid), delay_samples, growth_tol=GROWTH_TOL)
     return StabilityReport(pid.rate_hz, delay_samples, growth, min_rate)
+
+
+def require_stable(plant: PlantParams, pid: PidParams, delay_samples: int, force: bool = False,
+                   source: str = "") -> StabilityReport:
+    """The pre-run check: raise ``ConfigError`` on ``controller.rate_hz`` if a support's loop is unstable.
+
+    With ``force`` (``controller.force``) an unstable report is returned instead (the caller warns).
+    """
+    from ntzcb_sim_node.config import ConfigError
+
+    try:
+        report = check_stability(plant, pid, delay_samples)
+    except ValueError as e:  # no equilibrium to linearise about: the parameter set is inconsistent
+        raise ConfigError("controller.rate_hz", pid.rate_hz, f"no stability analysis possible: {e}", source) from None
+    if not report.stable and not force:
+        raise ConfigError("controller.rate_hz", pid.rate_hz,
+                          f"{report.message()}; set controller.force=true to run anyway", source)
+    return report

@@ -37,6 +37,7 @@
       kappa: 0.08
       kc_coefficient: 78500000000.0
       magnet_gap: 0.00025
+      max_penetration: 2.0e-05
       msp_mass: 0.175
       pole_area: 0.00013
       saturation_flux: 1.5
@@ -64,6 +65,7 @@
       delay_samples: 0
       duration: 0.5
       initial_support: levitated
+      max_command_age: 40
       min_subscribers: 1
       spin_down_after_failure: false
       start_timeout: 30.0

@@ -53,6 +53,10 @@ class SimParams:
     duration: float = 0.5  # simulated seconds to run (0 = until stopped)
     initial_support: str = "levitated"  # levitated | ntzcb
     command_timeout: float = 2.0  # lockstep: wall seconds to wait for a command before reacting [s]
+    # free: samples without a newer command before the controller is presumed dead. 40 samples (2 ms at 20 kHz)
+    # is about one time constant of the open-loop AMB instability (sqrt(Kd / mr) ~ 540 1/s at the paper's values):
+    # held much longer, the rotor touches down before the catcher could be handed the left end.
+    max_command_age: int = 40
     state_decimation: int = 20  # publish /plant/state every N control periods
     clock_decimation: int = 20  # publish /clock every N control periods (default: every 1 ms at 20 kHz)
     substeps: int = 0  # integrator substeps per control period (0 = automatic)
@@ -68,6 +72,7 @@ class SimParams:
         in_range("sim.duration", self.duration, 0.0, 1.0e6)
         one_of("sim.initial_support", self.initial_support, SUPPORTS)
         positive("sim.command_timeout", self.command_timeout)
+        _int_range("sim.max_command_age", self.max_command_age, 1, 10**9)
         _int_range("sim.state_decimation", self.state_decimation, 1, 10**6)
         _int_range("sim.clock_decimation", self.clock_decimation, 1, 10**6)
         _int_range("sim.substeps", self.substeps, 0, 10000)
@@ -139,6 +144,7 @@ DESCRIPTIONS: dict[str, str] = {
     "ntzcb.coil_time_constant": "electromagnet coil L/R time constant [s]",
     "ntzcb.contact_model": "edge contact model: paper | paper_strict | angled",
     "ntzcb.edge_angle_deg": "edge normal angle from x (angled model) [deg]",
+    "ntzcb.max_penetration": "largest contact penetration of the model; beyond it the run stops [m]",
     "sensor.gain": "eddy-current sensor calibration factor [-]",
     "sensor.noise_std": "sensor white noise std per sample [m]",
     "sensor.seed": "sensor noise seed",
@@ -159,6 +165,7 @@ DESCRIPTIONS: dict[str, str] = {
     "sim.duration": "simulated seconds to run (0 = until stopped) [s]",
     "sim.initial_support": "support at t = 0: levitated | ntzcb",
     "sim.command_timeout": "lockstep wait for a command before reacting [wall s]",
+    "sim.max_command_age": "free-running: samples without a newer command before the controller is presumed dead",
     "sim.state_decimation": "publish /plant/state every N periods",
     "sim.clock_decimation": "publish /clock every N periods",
     "sim.substeps": "integrator substeps per period (0 = automatic)",
@@ -339,6 +346,12 @@ def validate(values: Mapping[str, object], source: str = "") -> RunConfig:
                               ev["kind"], reason, source)
         if ev["time"] < 0.0:
             raise ConfigError("failure.schedule_times", ev["time"], ">= 0", source)
+    ntz: NtzcbParams = built["ntzcb"]
+    if ntz.spring_stiffness * ntz.clearance >= ntz.magnet_force:
+        raise ConfigError("ntzcb.spring_stiffness", ntz.spring_stiffness,
+                          f"spring preload ks * ntzcb.clearance = {ntz.spring_stiffness * ntz.clearance:.4g} N must be "
+                          f"< the electromagnet force Fm = {ntz.magnet_force:.4g} N (ntzcb.coil_turns, coil_current, "
+                          "pole_area, magnet_gap): else the MSPs never reach the race", source)
     plant = PlantParams(built["rotor"], built["amb"], built["ntzcb"], built["sensor"])
     return RunConfig(plant, built["controller"], built["controller_options"], built["sim"], fail, flat)
 

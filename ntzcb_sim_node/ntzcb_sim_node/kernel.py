@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .contacts import edge_contacts, model_code
+from .contacts import ANGLED, PAPER_STRICT, edge_contacts, model_code
 from .params import PlantParams
 from .state import MAG, N_STATE, OMEGA, PHI, TIME
 
@@ -68,7 +68,17 @@ P_COT = 23  # cot(edge angle)
 P_M = 24  # mr [kg]
 P_J = 25  # J [kg m^2]
 P_MP = 26  # mp [kg]
-N_PARAMS = 27
+P_I_ABSURD = 27  # a command entry beyond this is absurd (an amplifier fault): ABSURD_CURRENT_FACTOR * limit [A]
+P_PEN_MAX = 28  # largest trusted contact penetration (ntzcb.max_penetration) [m]
+N_PARAMS = 29
+
+ABSURD_CURRENT_FACTOR = 10.0  # |i| > 10 x amb.current_limit: not a control current, a broken command
+
+# advance_kernel result codes: 1, 2 = nothing committed; otherwise a bit set of warnings on a committed step
+ADV_BAD_COMMAND = 1  # a command entry is not finite
+ADV_DIVERGED = 2  # the integrated state is not finite
+ADV_ABSURD_COMMAND = 4  # a command entry exceeded P_I_ABSURD (applied saturated, like any current)
+ADV_PENETRATION = 8  # a contact penetration of the new state exceeds P_PEN_MAX
 
 MASK_LEFT = 1
 MASK_RIGHT = 2
@@ -121,6 +131,8 @@ def pack_params(params: PlantParams) -> np.ndarray:
     p[P_M] = r.mass
     p[P_J] = r.inertia_transverse
     p[P_MP] = n.msp_mass
+    p[P_I_ABSURD] = ABSURD_CURRENT_FACTOR * a.current_limit
+    p[P_PEN_MAX] = n.max_penetration
     return p
 
 
@@ -288,6 +300,26 @@ def _all_finite(x: np.ndarray) -> bool:
 
 
 @njit(cache=True)
+def max_penetration(x: np.ndarray, p: np.ndarray) -> float:
+    """Largest penetration [m] among the contact laws that can carry force at state ``x`` (< 0: all open).
+
+    The same geometry as :func:`.contacts.edge_contacts`: x laws ``ξ1, ξ2``; y laws ``±yb`` ("paper_strict":
+    only while an x contact is closed), ``±yb + cot α min(ξ, 0)`` ("paper"); normals ``ξ cos α ± yb sin α``.
+    """
+    lb = p[P_LB]
+    xb = x[0] - lb * x[3]
+    yb = abs(x[1] + lb * x[2])
+    db0 = p[P_DB0]
+    xi = max(x[8] - xb - db0, x[9] + xb - db0)
+    model = int(p[P_MODEL])
+    if model == ANGLED:
+        return xi * p[P_COS] + yb * p[P_SIN]
+    if model == PAPER_STRICT:
+        return max(xi, yb) if xi > 0.0 else xi
+    return max(xi, yb + p[P_COT] * min(xi, 0.0))
+
+
+@njit(cache=True)
 def step(state: np.ndarray, u: np.ndarray, dt: float, support_mask: int, p: np.ndarray, n_sub: int) -> np.ndarray:
     """Pure stepping function: the state after one ZOH period ``dt`` with command ``u`` [A] (clipped here).
 
@@ -331,12 +363,17 @@ def advance_kernel(ws: np.ndarray, u: np.ndarray, iw: np.ndarray, p: np.ndarray)
     """One control period for ``PlantSim`` (workspace layout ``WS_*``): check ``u``, push it into the delay
     ring, apply (saturated) the command pushed d calls earlier, integrate a copy of the state and commit it.
 
-    Returns 0 (ok, ``iw[IW_K]`` incremented), 1 (``u`` not finite: nothing changed) or 2 (the integrated
-    state is not finite: state and k unchanged).
+    Returns 1 (``u`` not finite: nothing changed), 2 (the integrated state is not finite: state and k
+    unchanged), else the committed step's warnings (``iw[IW_K]`` incremented): 0, or the bits
+    ``ADV_ABSURD_COMMAND`` (an entry of ``u`` beyond ``p[P_I_ABSURD]``) and ``ADV_PENETRATION`` (a contact of
+    the new state penetrates more than ``p[P_PEN_MAX]``).
     """
+    flags = 0
     for i in range(4):
         if not np.isfinite(u[i]):
-            return 1
+            return ADV_BAD_COMMAND
+        if abs(u[i]) > p[P_I_ABSURD]:
+            flags = ADV_ABSURD_COMMAND
     k = iw[IW_K]
     nb = ws.shape[0] - WS_BUF
     row = WS_BUF + k % nb
@@ -350,11 +387,13 @@ def advance_kernel(ws: np.ndarray, u: np.ndarray, iw: np.ndarray, p: np.ndarray)
         xn[i] = x[i]
     rk4(xn, ua, ws[WS_CMD, WS_DT_COL], iw[IW_MASK], p, iw[IW_NSUB], ws[WS_STAGES:WS_STAGES + 5])
     if not _all_finite(xn):
-        return 2
+        return ADV_DIVERGED
     for i in range(x.shape[0]):
         x[i] = xn[i]
     iw[IW_K] = k + 1
-    return 0
+    if max_penetration(x, p) > p[P_PEN_MAX]:
+        flags |= ADV_PENETRATION
+    return flags
 
 
 @njit(cache=True)

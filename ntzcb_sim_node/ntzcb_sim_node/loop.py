@@ -15,11 +15,28 @@ import numpy as np
 
 from .config import RunConfig
 from .faults import FailureSpec, FaultEngine
-from .plant import DivergenceError, PlantSim
+from .plant import ABSURD_COMMAND, PENETRATION, DivergenceError, PlantSim
 from .state import Support
 from .statics import bias_currents
 
 PLANT_EVENT_ID0 = 1_000_000
+# Run-time problems that repeat (bad, absurd or stale commands) raise an event at their 1st occurrence and
+# then at every REPORT_EVERY-th one, so a misbehaving peer cannot flood /events; all are counted.
+REPORT_EVERY = 1000
+
+
+class ProblemCounter:
+    """Occurrences of each kind of run-time problem; :meth:`note` says which ones to report (rate limit)."""
+
+    def __init__(self, every: int = REPORT_EVERY) -> None:
+        self.every = every
+        self.counts: dict[str, int] = {}
+
+    def note(self, kind: str) -> int:
+        """Count one occurrence of ``kind``; return its running count if it is to be reported, else 0."""
+        n = self.counts.get(kind, 0) + 1
+        self.counts[kind] = n
+        return n if (n - 1) % self.every == 0 else 0
 
 
 def initial_support(cfg: RunConfig) -> Support:
@@ -73,6 +90,7 @@ class PlantLoop:
         self.n_steps = round(cfg.sim.duration * rate) if cfg.sim.duration > 0 else 0
         self.last_command = np.asarray(bias_currents(cfg.plant, initial_support(cfg)), dtype=float)
         self._next_event_id = PLANT_EVENT_ID0
+        self.problems = ProblemCounter()
 
     @property
     def k(self) -> int:
@@ -90,6 +108,14 @@ class PlantLoop:
         self._next_event_id += 1
         return FailureSpec(kind, target, self.t, 0.0, value, id=self._next_event_id, source="plant", detail=detail)
 
+    def report(self, kind: str, detail: str, target: str = "", value: float = 0.0) -> list[FailureSpec]:
+        """A repeating problem: counted; an event (as a list) at its 1st and every ``REPORT_EVERY``-th time."""
+        n = self.problems.note(kind)
+        if not n:
+            return []
+        return [self.plant_event(kind, f"{detail} [occurrence {n}; reported every {self.problems.every}]",
+                                 target, value)]
+
     def sample(self) -> Sample:
         """Apply the events due at this sample, then sense."""
         k = self.plant.k
@@ -102,24 +128,55 @@ class PlantLoop:
         return Sample(k, self.t, y, valid, applied)
 
     def advance(self, command: np.ndarray | None) -> list[FailureSpec]:
-        """Integrate [t_k, t_k+1) with ``command`` (None: hold the last one); return plant events raised."""
+        """Integrate [t_k, t_k+1) with ``command`` (None: hold the last one); return plant events raised.
+
+        A command of the wrong shape or with a NaN/inf entry is never integrated: the last valid command is
+        held and a ``bad_command`` event raised. An entry beyond 10 x ``amb.current_limit`` is an amplifier
+        fault: applied saturated (as every current is) with an ``absurd_command`` event. Both are rate-limited
+        (:data:`REPORT_EVERY`). A non-finite state (``divergence``), a contact penetration beyond
+        ``ntzcb.max_penetration`` (``penetration``) or the rotor reaching the AMB air gap (``touchdown``)
+        stops the run (``stopped``) with an event; the state stays finite.
+        """
         events: list[FailureSpec] = []
         if command is None:
             u = self.last_command
         else:
-            u = np.asarray(command, dtype=float)
-            if u.shape != (4,) or not np.all(np.isfinite(u)):
-                events.append(self.plant_event("bad_command", f"rejected command {u.tolist()!r}: held the last valid"))
+            try:
+                u = np.asarray(command, dtype=float)
+                ok = u.shape == (4,) and bool(np.all(np.isfinite(u)))
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                events += self.report("bad_command", f"rejected command {_describe(command)}: held the last valid")
                 u = self.last_command
             else:
                 self.last_command = u
         try:
-            self.plant.advance(self.faults.filter_command(u))
+            flags = self.plant.advance(self.faults.filter_command(u))
         except DivergenceError as e:
             self.stopped = "divergence"
             events.append(self.plant_event("divergence", str(e)))
             return events
+        if flags:
+            events += self._step_warnings(flags, u)
+            if self.stopped:
+                return events
         events.extend(self._safety_checks())
+        return events
+
+    def _step_warnings(self, flags: int, u: np.ndarray) -> list[FailureSpec]:
+        events: list[FailureSpec] = []
+        if flags & ABSURD_COMMAND:
+            lim = self.cfg.plant.amb.current_limit
+            events += self.report("absurd_command", f"command {u.tolist()!r} A beyond 10 x amb.current_limit "
+                                  f"({lim:g} A): amplifier fault, applied saturated at +-{lim:g} A",
+                                  value=float(np.max(np.abs(u))))
+        if flags & PENETRATION:
+            pen, lim = self.plant.max_penetration(), self.cfg.plant.ntzcb.max_penetration
+            self.stopped = "penetration"
+            events.append(self.plant_event("penetration", f"contact penetration {pen * 1e6:.2f} um > "
+                                           f"ntzcb.max_penetration {lim * 1e6:.2f} um: outside the contact "
+                                           "model; run stopped", value=pen))
         return events
 
     def _safety_checks(self) -> list[FailureSpec]:
@@ -133,6 +190,12 @@ class PlantLoop:
                 return [self.plant_event("touchdown", f"rotor at AMB {name} moved {r * 1e6:.1f} um >= air gap "
                                          f"{gap * 1e6:.1f} um", target=name, value=r)]
         return []
+
+
+def _describe(command: object) -> str:
+    """A short repr of a rejected command."""
+    text = repr(command.tolist() if isinstance(command, np.ndarray) else command)
+    return text if len(text) <= 200 else f"{text[:200]}..."
 
 
 @dataclass

@@ -133,6 +133,9 @@ class NtzcbParams:
     # on when the x contact closes; "angled": one normal per edge at +-edge_angle_deg. See docs/physics.md.
     contact_model: str = "paper"
     edge_angle_deg: float = 30.0  # edge normal angle from x ("angled"; y-contact onset of "paper") [deg]
+    # Largest contact penetration the Hertz model is trusted for: beyond it the run stops with a
+    # ``penetration`` event (the static preload is ~0.3 um, hard impacts a few um; 20 um is ~8 kN per edge).
+    max_penetration: float = 20.0e-6  # [m]
 
     def __post_init__(self) -> None:
         positive("ntzcb.msp_mass", self.msp_mass)
@@ -153,6 +156,7 @@ class NtzcbParams:
         positive("ntzcb.coil_time_constant", self.coil_time_constant)
         one_of("ntzcb.contact_model", self.contact_model, ("paper", "paper_strict", "angled"))
         in_range("ntzcb.edge_angle_deg", self.edge_angle_deg, 1.0, 89.0)
+        positive("ntzcb.max_penetration", self.max_penetration)
 
     @property
     def kc(self) -> float:

@@ -12,13 +12,21 @@ Time modes (``sim.time_mode``):
   over) and the run goes on holding the last command.
 * ``realtime``: lockstep, never ahead of the wall clock; counts overruns, reports the real-time factor.
 * ``free``: a wall-clock timer integrates one period per tick with the latest command held; reports period
-  jitter and command age.
+  jitter and command age. A newest command older than ``sim.max_command_age`` samples is a dead controller,
+  handled as in lockstep.
+
+Commands that answer no pending sample (lockstep: ``seq`` != the sample waited for; free: not newer than
+the latest one, or for a sample not yet published) are ignored and counted as ``stale_command`` events;
+a stamp that is not the one of sample ``seq`` raises ``bad_stamp`` (the command is used: ``seq`` decides).
+Both are rate-limited like the core's ``bad_command``/``absurd_command`` (:data:`.loop.REPORT_EVERY`).
+Stopped by SIGINT/SIGTERM before the end, the plant publishes a ``plant_stopped`` event.
 """
 
 from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -26,6 +34,7 @@ from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
@@ -33,6 +42,7 @@ from msgs_config.msg import CoilCurrentCommand, FailureEvent, PlantState, RotorD
 
 from .config import RunConfig
 from .faults import FailureSpec, check_failure
+from .intra import DdsMirror, IntraBus
 from .loop import PlantLoop, Sample
 from .plant import warm_up
 from .ros_util import (
@@ -49,6 +59,7 @@ from .ros_util import (
 )
 from .wire import decode_command, encode_clock, encode_sensor
 
+SILENT_CHUNK = 1000  # samples integrated per callback while the controller is silent (stalled or dead)
 PLANT_PREFIXES = ("rotor.", "amb.", "ntzcb.", "sensor.", "sim.", "controller.")
 
 
@@ -65,7 +76,7 @@ class PlantNode(Node):
     """The plant. ``finished`` completes when the run ends (duration reached or a terminal event)."""
 
     def __init__(self, context: Context | None = None, overrides: list[Parameter] | None = None,
-                 name: str = "plant") -> None:
+                 name: str = "plant", bus: IntraBus | None = None) -> None:
         super().__init__(name, context=context, parameter_overrides=overrides or [])
         self.cfg: RunConfig = load_config(self, PLANT_PREFIXES)
         self.loop = PlantLoop(self.cfg, schedule=False)  # the schedule arrives from the injector
@@ -79,8 +90,19 @@ class PlantNode(Node):
         self.pub_state = self.create_publisher(PlantState, TOPIC_STATE, LOOP_QOS)
         self.pub_clock = self.create_publisher(Clock, TOPIC_CLOCK, LOOP_QOS)
         self.pub_events = self.create_publisher(FailureEvent, TOPIC_EVENTS, EVENT_QOS)
-        self.create_subscription(CoilCurrentCommand, TOPIC_COMMAND, self._on_command, LOOP_QOS, raw=True)
         self.create_subscription(FailureEvent, TOPIC_EVENTS, self._on_event, EVENT_QOS)
+        self.bus = bus
+        self._send_sensor: Callable[[bytes], None] = self.pub_sensors.publish
+        self._send_clock: Callable[[bytes], None] = self.pub_clock.publish
+        self._send_state: Callable[[bytes], None] = self.pub_state.publish
+        if bus is None:
+            self.create_subscription(CoilCurrentCommand, TOPIC_COMMAND, self._on_command, LOOP_QOS, raw=True)
+        else:  # composed in-process: the loop runs over the intra-process bus, DDS only for outside observers
+            bus.attach(self)
+            bus.subscribe(TOPIC_COMMAND, self._on_command)
+            self._send_sensor = self._fan_out(TOPIC_SENSORS, self.pub_sensors)
+            self._send_clock = self._fan_out(TOPIC_CLOCK, self.pub_clock)
+            self._send_state = self._fan_out(TOPIC_STATE, self.pub_state)
 
         self._period_ns = 1e9 / self.rate
         self._armed = not self.cfg.sim.wait_for_injector
@@ -98,18 +120,31 @@ class PlantNode(Node):
         self._start_timer = self.create_timer(0.01, self._try_start)
         self._watchdog = self.create_timer(0.05, self._check_watchdog) if self.mode != "free" else None
         self._free_timer: Any = None
+        self._resume: Any = None  # one-shot timer continuing a silent stretch (_publish_next)
         self._last_tick = 0.0
         warm = warm_up()  # compile/load the numba kernels now, not inside the timed run
         self.get_logger().info(f"plant ready ({self.mode}, {self.rate:g} Hz, {self.cfg.sim.initial_support}, "
                                f"kernels {warm:.1f} s); waiting for the controller")
 
+    def _fan_out(self, topic: str, publisher: Any) -> Callable[[bytes], None]:
+        assert self.bus is not None
+        bus, mirror = self.bus, DdsMirror(self, publisher)
+
+        def send(raw: bytes) -> None:
+            bus.publish(topic, raw)
+            mirror.publish(raw)
+        return send
+
     # ---------------------------------------------------------------- start
     def _try_start(self) -> None:
         waited = time.monotonic() - self._t_start_wall
         n_sub = self.pub_sensors.get_subscription_count()
+        if self.bus is not None:
+            n_sub += self.bus.subscribers(TOPIC_SENSORS)
         ready = n_sub >= self.cfg.sim.min_subscribers and self._armed and self._recorder_ready
         if self.mode != "free":
-            ready = ready and self.count_publishers(TOPIC_COMMAND) > 0
+            ready = ready and (self.count_publishers(TOPIC_COMMAND) > 0 or
+                               (self.bus is not None and self.bus.subscribers(TOPIC_SENSORS) > 0))
         if not ready and waited < self.cfg.sim.start_timeout:
             return
         if not ready:
@@ -158,16 +193,19 @@ class PlantNode(Node):
             self._publish_events(s.events, applied=True)
         ns = round(s.k * self._period_ns)
         if s.k % self.cfg.sim.clock_decimation == 0:
-            self.pub_clock.publish(encode_clock(ns))
+            self._send_clock(encode_clock(ns))
         xb, yb, xs, ys = s.y.tolist()
-        self.pub_sensors.publish(encode_sensor(ns, s.k, xb, yb, xs, ys, *s.valid))
+        self._send_sensor(encode_sensor(ns, s.k, xb, yb, xs, ys, *s.valid))
         if s.k % self.cfg.sim.state_decimation == 0:
-            self.pub_state.publish(self._state_msg(sim_stamp(s.k, self.rate), s.k))
+            self._send_state(serialize_message(self._state_msg(sim_stamp(s.k, self.rate), s.k)))
         self._waiting_since = time.monotonic()
 
     def _publish_next(self) -> None:
-        """Publish samples; integrate straight on through samples in which the controller is silent."""
-        while True:
+        """Publish samples; integrate straight on through samples in which the controller is silent.
+
+        A silent stretch is integrated in chunks of ``SILENT_CHUNK`` samples, each one executor callback, so
+        signals, services and events are still served while a dead controller's run goes on."""
+        for _ in range(SILENT_CHUNK):
             if self.loop.done:
                 self._finish()
                 return
@@ -176,6 +214,15 @@ class PlantNode(Node):
             if not (self._controller_dead or self.loop.faults.controller_silent(s.k)):
                 return  # wait for the command answering sample k
             self._advance(None)
+        if self._resume is None:
+            self._resume = self.create_timer(0.0, self._resume_silent)
+        else:
+            self._resume.reset()
+
+    def _resume_silent(self) -> None:
+        assert self._resume is not None
+        self._resume.cancel()
+        self._publish_next()
 
     def _advance(self, u: np.ndarray | None) -> None:
         events = self.loop.advance(u)
@@ -190,30 +237,53 @@ class PlantNode(Node):
 
     def _on_command(self, raw: bytes) -> None:
         self.stats["commands"] += 1
-        _ns, seq, currents, _left = decode_command(raw)
+        ns, seq, currents, _left = decode_command(raw)
         u = np.array(currents)
         if self.mode == "free":
+            if seq <= self._latest_cmd_seq or seq > self.loop.k:
+                self._stale_command(seq)
+                return
             self._latest_cmd, self._latest_cmd_seq = u, seq
             return
         if not self._started or seq != self.loop.k or self.loop.done:
-            self.stats["stale_commands"] += 1
+            self._stale_command(seq)
             return
+        if ns != round(seq * self._period_ns):
+            self._bad_stamp(seq, ns)
         self._advance(u)
         self._publish_next()
+
+    def _stale_command(self, seq: int) -> None:
+        self.stats["stale_commands"] += 1
+        state = "not started" if not self._started else "ended" if self.loop.done else f"at sample {self.loop.k}"
+        what = "waited for" if self.mode != "free" else f"newest command so far {self._latest_cmd_seq}"
+        events = self.loop.report("stale_command", f"command for sample {seq} ignored (run {state}; "
+                                  f"{what}): late, duplicate or out of order", value=float(seq))
+        if events:
+            self._publish_events(events)
+
+    def _bad_stamp(self, seq: int, ns: int) -> None:
+        events = self.loop.report("bad_stamp", f"command for sample {seq} stamped {ns} ns, not "
+                                  f"{round(seq * self._period_ns)} ns: used (seq decides)", value=float(seq))
+        if events:
+            self._publish_events(events)
+
+    def _presume_controller_dead(self, why: str) -> None:
+        """Watchdog reaction: the controller is dead; the catcher bearing takes the left end (an AMB failure)."""
+        self.stats["timeouts"] += 1
+        self._controller_dead = True
+        detail = f"{why}: controller presumed dead; left end handed to the catcher bearing"
+        self.get_logger().error(detail)
+        self._publish_events([self.loop.plant_event("controller_timeout", detail)])
+        self.loop.faults.schedule(FailureSpec("left_amb_failure", "left", self.loop.t, id=self.loop.k + 2_000_000,
+                                              source="plant", detail="watchdog: controller presumed dead"))
 
     def _check_watchdog(self) -> None:
         if not self._started or self._controller_dead or self.loop.done:
             return
         if time.monotonic() - self._waiting_since <= self.cfg.sim.command_timeout:
             return
-        self.stats["timeouts"] += 1
-        self._controller_dead = True
-        detail = (f"no command for sample {self.loop.k} within {self.cfg.sim.command_timeout} s: "
-                  "controller presumed dead; left end handed to the catcher bearing")
-        self.get_logger().error(detail)
-        self._publish_events([self.loop.plant_event("controller_timeout", detail)])
-        self.loop.faults.schedule(FailureSpec("left_amb_failure", "left", self.loop.t, id=self.loop.k + 2_000_000,
-                                              source="plant", detail="watchdog: controller timeout"))
+        self._presume_controller_dead(f"no command for sample {self.loop.k} within {self.cfg.sim.command_timeout} s")
         self._advance(None)
         self._publish_next()
 
@@ -221,8 +291,12 @@ class PlantNode(Node):
         now = time.monotonic()
         self._periods.append(now - self._last_tick)
         self._last_tick = now
+        age = self.loop.k - self._latest_cmd_seq  # k + 1 before the first command
         if self._latest_cmd_seq >= 0:
-            self._ages.append(self.loop.k - self._latest_cmd_seq)
+            self._ages.append(age)
+        if age > self.cfg.sim.max_command_age and not self._controller_dead:
+            self._presume_controller_dead(f"newest command {age} samples old at sample {self.loop.k} "
+                                          f"(sim.max_command_age {self.cfg.sim.max_command_age})")
         self._advance(self._latest_cmd)
         if self.loop.done:
             self._finish()
@@ -271,6 +345,7 @@ class PlantNode(Node):
             "steps": self.loop.k, "sim_time": sim_t, "wall_time": wall,
             "real_time_factor": sim_t / wall if wall > 0 else float("inf"),
             "stopped": self.loop.stopped or "duration", **self.stats,
+            "problems": dict(self.loop.problems.counts),
         }
         if self._periods:
             per = np.array(self._periods[1:] or self._periods)
@@ -289,6 +364,15 @@ class PlantNode(Node):
         self.get_logger().info(f"run complete: {self.summary}")
         self.finished.set_result(self.summary)
 
+
+    def on_signal(self, signame: str) -> None:
+        """Stopped by SIGINT/SIGTERM (``run_node``): record it on /events unless the run had ended."""
+        if self.finished.done():
+            return
+        detail = (f"plant stopped by {signame} at sample {self.loop.k} (t={self.loop.t:.6f} s) before the end "
+                  f"of the run")
+        self.get_logger().warning(detail)
+        self._publish_events([self.loop.plant_event("plant_stopped", detail)])
 
     def close(self) -> None:
         """Before the node goes: let reliable subscribers (recorder, run command) receive what is in flight."""

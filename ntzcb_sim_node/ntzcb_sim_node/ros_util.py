@@ -3,21 +3,28 @@
 Parameters are declared from :mod:`ntzcb_sim_node.config` with descriptors (description, read-only for
 structural values, the type); they are validated in one place, :func:`ntzcb_sim_node.config.validate`,
 and a bad value stops the node with exit code 2 and a message naming the parameter and its bound.
+rclpy silently ignores overrides of undeclared parameters; :func:`load_config` does not: a name given to
+the node (``--params-file``, ``-p``) that is neither in the schema nor a ROS parameter of the node is a
+:class:`ConfigError`. A params file that does not parse also stops the node with exit code 2 and one line.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
+import rclpy.logging
 from builtin_interfaces.msg import Time
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.context import Context
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -59,7 +66,14 @@ def declare_config(node: Node, prefixes: Sequence[str]) -> dict[str, Value]:
         if typed_empty:
             suffix = name.rsplit("_", 1)[-1]
             default = _ARRAY_TYPES.get(suffix, Parameter.Type.DOUBLE_ARRAY)
-        value = node.declare_parameter(name, default, desc).value
+        try:
+            value = node.declare_parameter(name, default, desc).value
+        except ParameterException as e:
+            given = node._parameter_overrides.get(name)
+            m = re.search(r"of type '(\w+)', expecting type '(\w+)'", str(e))
+            bound = f"must be of type {m[2]} (got {m[1]})" if m else _one_line(str(e))
+            raise ConfigError(name, given.value if given is not None else None, bound,
+                              f"node '{node.get_name()}'") from None
         if value is None:
             value = []
         if isinstance(value, tuple) or (hasattr(value, "tolist") and not isinstance(value, (str, bytes))):
@@ -68,9 +82,36 @@ def declare_config(node: Node, prefixes: Sequence[str]) -> dict[str, Value]:
     return out
 
 
+def check_overrides(node: Node) -> None:
+    """Raise :class:`ConfigError` for an override (params file, ``-p``) that names no parameter at all.
+
+    Schema names the node does not use are accepted (one params file serves every node), as are the ROS
+    parameters the node declares (``use_sim_time``, ...) and ``qos_overrides.*``.
+    """
+    known = specs()
+    for name, param in node._parameter_overrides.items():
+        if name in known or node.has_parameter(name) or name.startswith("qos_overrides."):
+            continue
+        groups = sorted({k.split(".")[0] for k in known})
+        raise ConfigError(name, param.value, f"unknown parameter (known groups: {groups}; see paper_defaults.yaml)",
+                          f"node '{node.get_name()}'")
+
+
 def load_config(node: Node, prefixes: Sequence[str]) -> RunConfig:
-    """Declare and validate; raises :class:`ConfigError` naming the parameter."""
-    return validate(declare_config(node, prefixes), source=f"node '{node.get_name()}'")
+    """Declare and validate; raises :class:`ConfigError` naming the parameter (also for unknown overrides)."""
+    values = declare_config(node, prefixes)
+    check_overrides(node)
+    return validate(values, source=f"node '{node.get_name()}'")
+
+
+def _one_line(text: str) -> str:
+    """An rcl error message on one line, without the C source locations (``, at /path/file.c:123``)."""
+    return " ".join(re.sub(r",? at \S+\.c:\d+", "", text).split())
+
+
+def params_files(argv: Sequence[str]) -> list[str]:
+    """The ``--params-file`` paths among the ROS arguments of ``argv``."""
+    return [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--params-file"]
 
 
 def sim_stamp(k: int, rate_hz: float) -> Time:
@@ -96,16 +137,25 @@ def run_node(factory: Callable[[Context], Node], argv: Sequence[str] | None = No
     by completing its ``finished`` future (an ``rclpy.task.Future``) if it has one.
     """
     apply_ros_env_defaults()
+    args = list(sys.argv if argv is None else argv)
+    files = params_files(args)
     context = Context()
-    rclpy.init(args=list(sys.argv if argv is None else argv), context=context,
-               signal_handler_options=SignalHandlerOptions.NO)
+    # rcl logs its own "Failed to parse global arguments" line: quiet it, our one line says it all.
+    rclpy.logging.set_logger_level("rcl", LoggingSeverity.FATAL)
+    try:
+        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as e:  # RCLError: a params file that does not parse or open, a malformed --ros-args
+        print(f"error: bad ROS arguments: {_one_line(str(e))}", file=sys.stderr)
+        return 2
+    finally:
+        if rclpy.logging.get_logger_level("rcl") == LoggingSeverity.FATAL:  # unless --log-level set it
+            rclpy.logging.set_logger_level("rcl", LoggingSeverity.UNSET)
     stop: list[int] = []
 
     def on_signal(signum: int, _frame: object) -> None:
         stop.append(signum)
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
+    old_handlers = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node: Node | None = None
     code = 0
     try:
@@ -117,8 +167,11 @@ def run_node(factory: Callable[[Context], Node], argv: Sequence[str] | None = No
         # EventsExecutor busy-loops after an rclpy-handled shutdown).
         while not stop and not finished.done() and context.ok():
             executor.spin_once(timeout_sec=0.1)
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
+        if stop and hasattr(node, "on_signal"):
+            node.on_signal(signal.Signals(stop[0]).name)
+    except (ConfigError, ParameterException) as e:
+        where = f" (parameters from --params-file {', '.join(files)})" if files else ""
+        print(f"error: {_one_line(str(e))}{where}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
@@ -133,4 +186,6 @@ def run_node(factory: Callable[[Context], Node], argv: Sequence[str] | None = No
                 close()
             node.destroy_node()
         rclpy.try_shutdown(context=context)
+        for sig, handler in old_handlers.items():
+            signal.signal(sig, handler)
     return code

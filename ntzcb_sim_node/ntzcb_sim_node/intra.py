@@ -1,0 +1,75 @@
+"""Intra-process composition for rclpy: serialized loop messages handed between composed nodes directly.
+
+rclpy has no intra-process transport (rclcpp's), so nodes composed in one process would still pay a full
+DDS round trip per message. With ``--in-process`` the plant, the controller and the recorder share an
+:class:`IntraBus` instead: a publish appends the CDR bytes to a queue and a zero-period timer delivers them
+to the local subscribers, at most ``batch`` messages per executor callback so that services, events and
+timers keep being served in between. The bytes are the same as on the wire (``wire.py``), so the run is
+bit-identical to the DDS path. Nodes still publish on their DDS topics while anything outside the process
+subscribes (``ros2 topic echo``, another recorder): :meth:`IntraBus.external` tells them, refreshed twice a
+second.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.node import Node
+
+
+class IntraBus:
+    def __init__(self, batch: int = 256) -> None:
+        self.batch = batch
+        self._subs: dict[str, list[Callable[[bytes], None]]] = {}
+        self._queue: deque[tuple[str, bytes]] = deque()
+        self._timer: Any = None
+        self._idle = True
+        self.delivered = 0
+
+    def attach(self, node: Node) -> None:
+        """Deliver from ``node``'s executor (call once, with the node that drives the loop)."""
+        self._timer = node.create_timer(0.0, self._drain)
+        self._timer.cancel()
+
+    def subscribers(self, topic: str) -> int:
+        return len(self._subs.get(topic, ()))
+
+    def subscribe(self, topic: str, callback: Callable[[bytes], None]) -> None:
+        self._subs.setdefault(topic, []).append(callback)
+
+    def publish(self, topic: str, raw: bytes) -> None:
+        self._queue.append((topic, raw))
+        if self._idle and self._timer is not None:
+            self._idle = False
+            self._timer.reset()
+
+    def _drain(self) -> None:
+        q, subs = self._queue, self._subs
+        for _ in range(self.batch):
+            if not q:
+                self._idle = True
+                self._timer.cancel()
+                return
+            topic, raw = q.popleft()
+            for cb in subs.get(topic, ()):
+                cb(raw)
+            self.delivered += 1
+
+
+class DdsMirror:
+    """Publishes to DDS only while subscribers outside the process exist (checked every 0.5 s)."""
+
+    def __init__(self, node: Node, publisher: Any, local_subscribers: int = 0) -> None:
+        self.publisher = publisher
+        self.local = local_subscribers
+        self.live = False
+        node.create_timer(0.5, self._refresh)
+
+    def _refresh(self) -> None:
+        self.live = self.publisher.get_subscription_count() > self.local
+
+    def publish(self, raw: bytes) -> None:
+        if self.live:
+            self.publisher.publish(raw)
