@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 CHANNELS = ("xb", "yb", "xs", "ys")
-QUIET_EVENTS = ("armed", "recorder_ready", "run_complete")
+QUIET_EVENTS = ("armed", "recorder_ready", "controller_ready", "run_complete")
 
 
 @dataclass(frozen=True)

@@ -90,7 +90,7 @@ def summarize_bag(bag: Path) -> dict[str, Any]:
     if len(u):
         out["max_abs_current_A"] = float(np.nanmax(np.abs(u)))
     out["events"] = [f"t={e['t_apply']:.4f}s {e['kind']} {e['target']} ({e['source']})" for e in c.events
-                     if e["kind"] not in ("armed", "run_complete")]
+                     if e["kind"] not in ("armed", "run_complete", "recorder_ready", "controller_ready")]
     return out
 
 

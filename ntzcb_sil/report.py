@@ -65,7 +65,8 @@ def _window_table(figs: dict[str, dict[str, Any]]) -> tuple[list[str], list[list
 def _timeline(d: ReportData) -> list[str]:
     return [f"t={e['t_apply']:.5f} s  {e['kind']}  target={e['target'] or '-'}  source={e['source']}"
             + (f"  ({e['detail']})" if e.get("detail") and e["kind"] != "run_complete" else "")
-            for e in sorted(d.events, key=lambda e: (e["t_apply"], e["id"])) if e["kind"] != "recorder_ready"]
+            for e in sorted(d.events, key=lambda e: (e["t_apply"], e["id"]))
+            if e["kind"] not in ("recorder_ready", "controller_ready")]
 
 
 def _markdown(d: ReportData, figs: dict[str, dict[str, Any]], pngs: list[Path]) -> str:

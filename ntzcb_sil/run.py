@@ -9,6 +9,8 @@ SIGTERM (the bag is still closed cleanly), or when a peer process dies.
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import json
 import os
 import shutil
@@ -263,6 +265,17 @@ def loop_cpus() -> set[int] | None:
     return {int(choice)}
 
 
+def _child_setup(cpus: set[int] | None) -> None:
+    """In the child before exec: SIGTERM when the run command dies (even by SIGKILL); CPU placement."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if cpus:
+        os.sched_setaffinity(0, cpus)
+
+
+PR_SET_PDEATHSIG = 1
+
+
 def _spawn(params_path: Path, logdir: Path) -> dict[str, subprocess.Popen[bytes]]:
     procs: dict[str, subprocess.Popen[bytes]] = {}
     env = dict(os.environ)
@@ -273,7 +286,7 @@ def _spawn(params_path: Path, logdir: Path) -> dict[str, subprocess.Popen[bytes]
         pin = cpus if cpus is not None and exe in ("plant", "controller") else None
         procs[exe] = subprocess.Popen([str(path), "--ros-args", "--params-file", str(params_path)],
                                       stdout=log, stderr=subprocess.STDOUT, env=env,
-                                      preexec_fn=(lambda c=pin: os.sched_setaffinity(0, c)) if pin else None)
+                                      preexec_fn=functools.partial(_child_setup, pin))
         log.close()
     return procs
 

@@ -69,8 +69,18 @@ class ControllerNode(Node):
                 mirror.publish(raw)
             self._send = send
         self.create_subscription(FailureEvent, TOPIC_EVENTS, self._on_event, EVENT_QOS)
+        self._events = self.create_publisher(FailureEvent, TOPIC_EVENTS, EVENT_QOS)
+        self._on_bus = bus is not None
+        self._ready_timer = self.create_timer(0.01, self._announce_ready)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.bad_samples = 0
+
+    def _announce_ready(self) -> None:
+        """``controller_ready`` once every expected command subscriber (plant, recorder) is matched."""
+        if self._on_bus or self.pub.get_subscription_count() >= self.cfg.sim.min_subscribers:
+            self._ready_timer.cancel()
+            self._events.publish(FailureEvent(kind="controller_ready", source="controller",
+                                              detail=f"{self.pub.get_subscription_count()} command subscriber(s)"))
 
     def _on_event(self, msg: FailureEvent) -> None:
         if msg.source != "plant":

@@ -107,6 +107,9 @@ class PlantNode(Node):
         self._period_ns = 1e9 / self.rate
         self._armed = not self.cfg.sim.wait_for_injector
         self._recorder_ready = not self.cfg.sim.wait_for_recorder
+        # The controller says when its command publisher reaches sim.min_subscribers (plant + recorder), so
+        # that no early command is lost to a late-matching recorder (volatile topics).
+        self._controller_ready = False
         self._started = False
         self._waiting_since = 0.0
         self._controller_dead = False
@@ -143,14 +146,14 @@ class PlantNode(Node):
             n_sub += self.bus.subscribers(TOPIC_SENSORS)
         ready = n_sub >= self.cfg.sim.min_subscribers and self._armed and self._recorder_ready
         if self.mode != "free":
-            ready = ready and (self.count_publishers(TOPIC_COMMAND) > 0 or
-                               (self.bus is not None and self.bus.subscribers(TOPIC_SENSORS) > 0))
+            ready = ready and self._controller_ready
         if not ready and waited < self.cfg.sim.start_timeout:
             return
         if not ready:
             self.get_logger().warning(
                 f"starting after {waited:.1f} s without all peers (sensor subscribers {n_sub}, "
-                f"injector armed {self._armed}, recorder ready {self._recorder_ready})")
+                f"injector armed {self._armed}, recorder ready {self._recorder_ready}, "
+                f"controller ready {self._controller_ready})")
         self._start_timer.cancel()
         self._started = True
         self._t0_run = time.monotonic()
@@ -171,6 +174,9 @@ class PlantNode(Node):
             return
         if msg.kind == "recorder_ready":
             self._recorder_ready = True
+            return
+        if msg.kind == "controller_ready":
+            self._controller_ready = True
             return
         reason = check_failure(msg.kind, msg.target, msg.duration, msg.value)
         if reason:
