@@ -34,8 +34,9 @@ from rclpy.task import Future
 from .config import ConfigError, RunConfig, Value, specs, validate
 from .ros_env import apply_ros_env_defaults
 
-# Loop topics: reliable, keep-all so nothing is lost under load (the publisher blocks instead).
-LOOP_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+# Loop topics: reliable with a deep history (0.5 s at 20 kHz), so a subscriber that lags under load
+# (the recorder) still gets every sample; the recorder's accounting reports any loss.
+LOOP_QOS = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 # Events: reliable and latched so late joiners (recorder, controller) get the whole schedule.
 EVENT_QOS = QoSProfile(
     depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
