@@ -1,8 +1,9 @@
 """``ntzcb-sil bench``: every performance figure of the loop, side by side in one run, to a JSON file.
 
 1. ping-pong ceiling (our message sizes, executor and QoS), in-process and cross-process;
-2. closed loop (lockstep ``paper_ntzcb`` at 30 krpm, 20 kHz): real-time factor in-process and
-   cross-process, and its ratio to the ceiling of (1) (steps per second / round trips per second);
+2. closed loop (lockstep ``paper_ntzcb`` at 30 krpm, 20 kHz): real-time factor in-process (intra-process
+   bus, and over DDS) and cross-process, and the ratio to the DDS ceiling of (1) (steps per second / round
+   trips per second; the intra-process bus bypasses DDS, so its ratio can exceed 1);
 3. plant core alone vs scipy ``solve_ivp`` Radau (``benchmarks/bench_core.py``);
 4. recorder overhead (closed loop in-process with and without a bag);
 5. free-running mode: period jitter p50/p99/max and overruns at the nominal rate and at a lower rate.
@@ -37,12 +38,14 @@ def _repeat(fn: Callable[[], float], reps: int) -> dict[str, float]:
     return _stats([fn() for _ in range(reps)])
 
 
-def _loop_steps_per_s(duration: float, in_process: bool, bag: bool, sets: dict[str, Any] | None = None) -> float:
+def _loop_steps_per_s(duration: float, in_process: bool, bag: bool, sets: dict[str, Any] | None = None,
+                      intra: bool = True) -> float:
     from .run import run_graph
 
     cfg = scen.resolve(scen.load("paper_ntzcb"), {"rotor.speed_rpm": 30000.0, **(sets or {})}, duration)
     with tempfile.TemporaryDirectory() as d:
-        res = run_graph(cfg, "bench", Path(d) / "bag" if bag else None, in_process=in_process, wall_timeout=600)
+        res = run_graph(cfg, "bench", Path(d) / "bag" if bag else None, in_process=in_process, wall_timeout=600,
+                        intra=intra)
     if not res.ok:
         raise RuntimeError(f"bench run failed: {res.problems}")
     return float(res.summary["steps"]) / float(res.summary["wall_time"])
@@ -82,17 +85,24 @@ def run_bench(reps: int, n_pingpong: int, duration: float, free_duration: float)
     }
     rate = 20000.0
     loop: dict[str, Any] = {}
-    for name, inproc in (("in_process", True), ("cross_process", False)):
-        sps = _repeat(lambda inproc=inproc: _loop_steps_per_s(duration, inproc, False), reps)  # type: ignore[misc]
-        ceiling = out["pingpong_round_trips_per_s"][name]["median"]
+    # in_process: composed nodes over the intra-process bus (the default of --in-process; no DDS in the loop);
+    # in_process_dds: composed nodes over DDS; cross_process: separate processes (the default of run).
+    variants = (("in_process", True, True, "in_process"), ("in_process_dds", True, False, "in_process"),
+                ("cross_process", False, False, "cross_process"))
+    for name, inproc, intra, ceiling_name in variants:
+        sps = _repeat(lambda i=inproc, b=intra: _loop_steps_per_s(duration, i, False, intra=b), reps)  # type: ignore[misc]
+        ceiling = out["pingpong_round_trips_per_s"][ceiling_name]["median"]
         loop[name] = {"steps_per_s": sps, "real_time_factor": sps["median"] / rate,
                       "ratio_to_pingpong_ceiling": sps["median"] / ceiling}
     out["closed_loop_20kHz"] = loop
     out["plant_core"] = _core(1 if reps < 3 else 2)
-    with_bag = _repeat(lambda: _loop_steps_per_s(duration, True, True), reps)
-    without = loop["in_process"]["steps_per_s"]
-    out["recorder_overhead"] = {"in_process_steps_per_s_without": without, "with_recording": with_bag,
-                                "overhead_fraction": 1.0 - with_bag["median"] / without["median"]}
+    overhead: dict[str, Any] = {}
+    for name, inproc in (("in_process", True), ("cross_process", False)):
+        with_bag = _repeat(lambda i=inproc: _loop_steps_per_s(duration, i, True), reps)  # type: ignore[misc]
+        without = loop[name]["steps_per_s"]
+        overhead[name] = {"steps_per_s_without": without, "steps_per_s_with_recording": with_bag,
+                          "overhead_fraction": 1.0 - with_bag["median"] / without["median"]}
+    out["recorder_overhead"] = overhead
     out["free_running"] = [_free(free_duration, 20000.0), _free(free_duration, 2000.0)]
     out["bench_wall_s"] = time.monotonic() - t0
     return out
@@ -107,8 +117,8 @@ def _print(r: dict[str, Any]) -> None:
               f"{100 * v['ratio_to_pingpong_ceiling']:.0f}% of the ceiling")
     for run in r["plant_core"]["runs"][:1]:
         print(f"plant core: {json.dumps(run)[:300]}")
-    ro = r["recorder_overhead"]
-    print(f"recorder overhead (in-process): {100 * ro['overhead_fraction']:.1f}%")
+    for name, ro in r["recorder_overhead"].items():
+        print(f"recorder overhead ({name}): {100 * ro['overhead_fraction']:.1f}%")
     for f in r["free_running"]:
         print(f"free-running at {f['rate_hz']:.0f} Hz: sustained {f['sustained_steps_per_s']:.0f} steps/s, "
               f"jitter {f['period_jitter_us']}, overruns {f['overruns']}")

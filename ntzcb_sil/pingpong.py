@@ -48,6 +48,8 @@ class PingNode(Node):
         self.pub = self.create_publisher(RotorDisplacement, PING, LOOP_QOS)
         self.create_subscription(CoilCurrentCommand, PONG, self._on_pong, LOOP_QOS, raw=True)
         self._t0 = 0.0
+        self._k_seen = -1
+        self.resends = 0
         self._timer = self.create_timer(0.01, self._try_start)
 
     def _try_start(self) -> None:
@@ -56,6 +58,14 @@ class PingNode(Node):
             time.sleep(0.2)  # let the reverse path finish matching
             self._t0 = time.perf_counter()
             self._send()
+            self.create_timer(0.25, self._resend_if_stuck)
+
+    def _resend_if_stuck(self) -> None:
+        """A reply sent before the reverse path matched is lost (volatile QoS): ask again."""
+        if not self.finished.done() and self.k == self._k_seen:
+            self.resends += 1
+            self._send()
+        self._k_seen = self.k
 
     def _send(self) -> None:
         self.pub.publish(encode_sensor(self.k * 50_000, self.k, 1e-6, 2e-6, 3e-6, 4e-6))
