@@ -56,9 +56,15 @@ def _free(duration: float, rate_hz: float) -> dict[str, Any]:
 
     sets = {"sim.time_mode": "free", "controller.rate_hz": rate_hz, "controller.force": rate_hz < 20000.0}
     cfg = scen.resolve(scen.load("paper_ntzcb"), sets, duration)
-    res = run_graph(cfg, "bench", None, in_process=False, wall_timeout=600)
+    for _attempt in range(3):  # a run whose end report did not arrive (a peer lost under load) is repeated
+        res = run_graph(cfg, "bench", None, in_process=False, wall_timeout=600)
+        if res.summary:
+            break
     s = res.summary
-    return {"rate_hz": rate_hz, "steps": s.get("steps"), "sustained_steps_per_s": s["steps"] / s["wall_time"],
+    if not s:
+        raise RuntimeError(f"free-running bench at {rate_hz:g} Hz failed: {res.problems}")
+    return {"problems": res.problems, "rate_hz": rate_hz, "steps": s.get("steps"),
+            "sustained_steps_per_s": s["steps"] / s["wall_time"],
             "period_jitter_us": s.get("period_jitter_us"), "overruns": s.get("overruns"),
             "command_age_samples": s.get("command_age_samples"), "stopped": s.get("stopped")}
 

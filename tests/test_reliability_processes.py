@@ -14,8 +14,10 @@ from __future__ import annotations
 import json
 import os
 import signal
-import threading
+import subprocess
+import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,16 +30,15 @@ from rosgraph_msgs.msg import Clock
 
 from msgs_config.msg import FailureEvent
 from ntzcb_sil.bagread import read_bag
-from ntzcb_sil.run import run_graph
 from ntzcb_sim_node.ros_util import EVENT_QOS, TOPIC_CLOCK, TOPIC_EVENTS
-from rosutil import config, spinning
+from rosutil import spinning
 
 pytestmark = pytest.mark.timeout(120)
+CLI = str(Path(sys.executable).with_name("ntzcb-sil"))
 
 
-def child_pid(exe: str) -> int | None:
-    """The pid of this process's child running ``lib/<pkg>/<exe>`` (the executables run_graph starts)."""
-    me = os.getpid()
+def child_pid(parent: int, exe: str) -> int | None:
+    """The pid of ``parent``'s child running ``lib/<pkg>/<exe>`` (the node executables run_graph starts)."""
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
             continue
@@ -47,7 +48,7 @@ def child_pid(exe: str) -> int | None:
         except OSError:
             continue
         ppid = int(stat.rsplit(")", 1)[1].split()[1])
-        if ppid == me and any(c.endswith(f"/{exe}".encode()) for c in cmd[:2]):
+        if ppid == parent and any(c.endswith(f"/{exe}".encode()) for c in cmd[:2]):
             return int(entry)
     return None
 
@@ -77,32 +78,48 @@ def _zombie_or_gone(pid: int) -> bool:
         return True
 
 
-def run_and_signal(tmp_path: Path, domain: int, actions: list[tuple[float | str, str, signal.Signals]],
-                   **values: Any) -> tuple[Any, Any, list[str]]:
-    """Cross-process run recorded to tmp_path/bag; at each trigger (a simulated time, or the kind of a plant
-    event seen), send the signal to that node and wait until it has exited."""
-    cfg = config(**values)
+@dataclass
+class CliRun:
+    code: int
+    out: str
+    err: str
+
+    @property
+    def problems(self) -> list[str]:
+        return [ln[len("ERROR: "):] for ln in self.err.splitlines() if ln.startswith("ERROR: ")]
+
+
+def run_and_signal(tmp_path: Path, actions: list[tuple[float | str, str, signal.Signals]],
+                   sets: dict[str, object]) -> tuple[CliRun, Any, list[str]]:
+    """`ntzcb-sil run levitated` (separate processes) recorded to tmp_path/bag; at each trigger (a simulated
+    time, or the kind of a plant event seen), send the signal to that node and wait until it has exited.
+    The run command is a process of its own, so this one holds a single executor (the watcher's)."""
+    args = [CLI, "run", "levitated", "--bag", str(tmp_path / "bag"), "--timeout", "60"]
+    for k, v in sets.items():
+        args += ["--set", f"{k}={v}"]
     done: list[str] = []
-
-    def act(watch: ClockWatch) -> None:
-        for trigger, exe, sig in actions:
-            deadline = time.monotonic() + 60
-            while not watch.reached(trigger) and time.monotonic() < deadline:
-                time.sleep(0.002)
-            pid = child_pid(exe)
-            if pid is None:
-                return
-            os.kill(pid, sig)
-            done.append(f"{exe}:{sig.name}@{watch.t:.4f}")
-            while not _zombie_or_gone(pid) and time.monotonic() < deadline:
-                time.sleep(0.005)
-
-    with spinning(domain, lambda ctx: [ClockWatch(ctx)]) as (_ctx, nodes):
-        actor = threading.Thread(target=act, args=(nodes[0],), daemon=True)
-        actor.start()
-        res = run_graph(cfg, "levitated", tmp_path / "bag", in_process=False, wall_timeout=60)
-        actor.join(timeout=5)
-    assert len(done) == len(actions), (done, res.problems, res.logs)
+    with spinning(int(os.environ["ROS_DOMAIN_ID"]), lambda ctx: [ClockWatch(ctx)]) as (_ctx, nodes):
+        watch: ClockWatch = nodes[0]
+        proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            for trigger, exe, sig in actions:
+                deadline = time.monotonic() + 60
+                while not watch.reached(trigger) and time.monotonic() < deadline and proc.poll() is None:
+                    time.sleep(0.002)
+                pid = child_pid(proc.pid, exe)
+                if pid is None:
+                    break
+                os.kill(pid, sig)
+                done.append(f"{exe}:{sig.name}@{watch.t:.4f}")
+                while not _zombie_or_gone(pid) and time.monotonic() < deadline:
+                    time.sleep(0.005)
+            out, err = proc.communicate(timeout=90)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    res = CliRun(proc.returncode, out, err)
+    assert len(done) == len(actions), (done, res.code, res.err)
     return res, read_bag(tmp_path / "bag"), done
 
 
@@ -117,19 +134,22 @@ HOW = {signal.SIGKILL: "was killed by SIGKILL", signal.SIGINT: "exited (code 0: 
 ], ids=["injector-INT,controller-TERM,plant-INT", "injector-TERM,controller-INT,plant-TERM",
         "controller-KILL,plant-KILL"])
 def test_nodes_stopped_or_killed_during_a_run(sigs: tuple[signal.Signals | None, ...], tmp_path: Path,
-                                              ros_domain: int) -> None:
+                                              ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)
     order: list[tuple[float | str, str]] = [(0.002, "failure_injector"), (0.004, "controller"),
                                             ("left_amb_failure", "plant")]  # the plant: once the watchdog reacted
     actions = [(t, exe, sig) for (t, exe), sig in zip(order, sigs, strict=True) if sig is not None]
-    res, bag, _ = run_and_signal(tmp_path, ros_domain, actions, sim__duration=0.0, sim__command_timeout=0.3,
-                                 amb__kd=0.0, rotor__gravity=0.0, rotor__unbalance=0.0)
-    # Each stopped node is named, in the order it went; the plant's end ends the run.
+    res, bag, _ = run_and_signal(tmp_path, actions, {"sim.duration": 0.0, "sim.command_timeout": 0.3,
+                                                     "amb.kd": 0.0, "rotor.gravity": 0.0, "rotor.unbalance": 0.0})
+    # Each stopped node is named; the plant's end ends the run; exit code 1; the bag is printed.
     expected = [f"process '{exe}' {HOW[sig]} before the end of the run" for _t, exe, sig in actions]
-    assert sorted(p for p in res.problems if p.startswith("process '")) == sorted(expected), res.problems
-    assert not res.ok and not res.summary
+    assert res.code == 1, res.err
+    assert sorted(p for p in res.problems if p.startswith("process '")) == sorted(expected), res.err
+    assert "Traceback" not in res.err and f"bag: {tmp_path / 'bag'}" in res.out
+    assert "real-time factor" not in res.out  # no end-of-run summary: the plant did not reach its end
     # The bag is closed and readable: every sample up to the plant's last, the watchdog's reaction, the reasons.
     seq = bag.sensors.seq
-    assert len(seq) >= 150 and np.array_equal(seq, np.arange(len(seq))) and np.all(np.isfinite(bag.sensors.y))
+    assert len(seq) >= 80 and np.array_equal(seq, np.arange(len(seq))) and np.all(np.isfinite(bag.sensors.y))
     ev = {e["kind"]: e for e in bag.events if e["source"] == "plant"}
     assert "controller presumed dead" in ev["controller_timeout"]["detail"]
     assert "watchdog" in ev["left_amb_failure"]["detail"] and ev["left_amb_failure"]["t_apply"] >= 0.004

@@ -40,6 +40,12 @@ class EvilController(Node):
         self.pub = self.create_publisher(CoilCurrentCommand, TOPIC_COMMAND, LOOP_QOS)
         self.pub_events = self.create_publisher(FailureEvent, TOPIC_EVENTS, EVENT_QOS)
         self.create_subscription(RotorDisplacement, TOPIC_SENSORS, self._on_sample, LOOP_QOS, raw=True)
+        self._ready = self.create_timer(0.01, self._announce_ready)
+
+    def _announce_ready(self) -> None:  # the plant starts once the controller's commands are heard (plant, bag)
+        if self.pub.get_subscription_count() >= 2:
+            self._ready.cancel()
+            self.pub_events.publish(FailureEvent(kind="controller_ready", source="controller"))
 
     def _on_sample(self, raw: bytes) -> None:
         ns, seq, y, valid = decode_sensor(raw)
@@ -120,6 +126,7 @@ def test_dead_controller_is_an_amb_failure_caught_by_the_ntzcb(mode: str, tmp_pa
     res = run_graph(cfg, "levitated", tmp_path / "bag", in_process=True, wall_timeout=90)
     s = res.summary
     assert s["timeouts"] == 1 and s["stopped"] in ("duration", "touchdown"), s
+    assert any("watchdog presumed the controller dead" in p for p in res.problems), res.problems  # loud: exit 1
     bag = read_bag(tmp_path / "bag")
     plant_events = [e for e in bag.events if e["source"] == "plant"]
     kinds = [e["kind"] for e in plant_events]

@@ -12,8 +12,8 @@ Time modes (``sim.time_mode``):
   over) and the run goes on holding the last command.
 * ``realtime``: lockstep, never ahead of the wall clock; counts overruns, reports the real-time factor.
 * ``free``: a wall-clock timer integrates one period per tick with the latest command held; reports period
-  jitter and command age. A newest command older than ``sim.max_command_age`` samples is a dead controller,
-  handled as in lockstep.
+  jitter and command age. A newest command older than ``sim.max_command_age`` samples (or no command at all
+  within ``sim.command_timeout`` wall seconds of the start) is a dead controller, handled as in lockstep.
 
 Commands that answer no pending sample (lockstep: ``seq`` != the sample waited for; free: not newer than
 the latest one, or for a sample not yet published) are ignored and counted as ``stale_command`` events;
@@ -297,12 +297,14 @@ class PlantNode(Node):
         now = time.monotonic()
         self._periods.append(now - self._last_tick)
         self._last_tick = now
-        age = self.loop.k - self._latest_cmd_seq  # k + 1 before the first command
+        age = self.loop.k - self._latest_cmd_seq
         if self._latest_cmd_seq >= 0:
             self._ages.append(age)
-        if age > self.cfg.sim.max_command_age and not self._controller_dead:
-            self._presume_controller_dead(f"newest command {age} samples old at sample {self.loop.k} "
-                                          f"(sim.max_command_age {self.cfg.sim.max_command_age})")
+            if age > self.cfg.sim.max_command_age and not self._controller_dead:
+                self._presume_controller_dead(f"newest command {age} samples old at sample {self.loop.k} "
+                                              f"(sim.max_command_age {self.cfg.sim.max_command_age})")
+        elif now - self._t0_run > self.cfg.sim.command_timeout and not self._controller_dead:
+            self._presume_controller_dead(f"no command at all within {self.cfg.sim.command_timeout} s")
         self._advance(self._latest_cmd)
         if self.loop.done:
             self._finish()
