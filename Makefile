@@ -47,7 +47,7 @@ test: lint
 	$(PY) -m pytest -q tests
 
 bench: setup
-	$(VENV)/bin/ntzcb-sil bench
+	$(VENV)/bin/ntzcb-sil bench --out docs/bench.json
 
 # Figs. 3a/3b/4 of the paper, the ROS-vs-batch bench, docs/figures/*.png and docs/paper-comparison.md
 paper: setup

@@ -54,7 +54,13 @@ def _loop_steps_per_s(duration: float, in_process: bool, bag: bool, sets: dict[s
 def _free(duration: float, rate_hz: float) -> dict[str, Any]:
     from .run import run_graph
 
-    sets = {"sim.time_mode": "free", "controller.rate_hz": rate_hz, "controller.force": rate_hz < 20000.0}
+    sets: dict[str, Any] = {"sim.time_mode": "free", "controller.rate_hz": rate_hz}
+    if rate_hz < 20000.0:
+        # The loop is unstable below ~20 kHz (engaged): for this timer figure only, start at rest with no
+        # unbalance and no touchdown/penetration stop, and keep the run short (0.08 s).
+        sets.update({"controller.force": True, "rotor.unbalance": 0.0, "amb.air_gap": 1.0,
+                     "ntzcb.max_penetration": 1.0})
+        duration = min(duration * 20.0, 0.08)
     cfg = scen.resolve(scen.load("paper_ntzcb"), sets, duration)
     for _attempt in range(3):  # a run whose end report did not arrive (a peer lost under load) is repeated
         res = run_graph(cfg, "bench", None, in_process=False, wall_timeout=600)
