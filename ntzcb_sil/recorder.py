@@ -232,20 +232,14 @@ class RecorderNode(Node):
 
     def _callback(self, topic: str) -> Any:
         rec = self.recorder
-        if topic == TOPIC_SENSORS:
-            check, write = rec.stats.sensors.add, rec.write
+        sequenced = {TOPIC_SENSORS: rec.stats.sensors.add, TOPIC_COMMAND: rec.stats.commands.add}
+        if topic in sequenced:  # sample-indexed topics: account for every seq
+            check, write = sequenced[topic], rec.write
 
-            def on_sensor(raw: bytes) -> None:
+            def on_sequenced(raw: bytes) -> None:
                 check(header_seq(raw))
                 write(topic, raw)
-            return on_sensor
-        if topic == TOPIC_COMMAND:
-            check_cmd, write = rec.stats.commands.add, rec.write
-
-            def on_command(raw: bytes) -> None:
-                check_cmd(header_seq(raw))
-                write(topic, raw)
-            return on_command
+            return on_sequenced
         if topic == TOPIC_EVENTS:
             def on_event(raw: bytes) -> None:
                 rec.write(topic, raw)
