@@ -177,15 +177,15 @@ def _closed_loop(p: PlantParams, support: Support, n: int, substeps: int | None)
 def test_halving_the_step_changes_the_unbalance_response_by_less_than_0p1_percent() -> None:
     """NTZCB engaged at 30 krpm with unbalance, stand-in PID at 20 kHz: 60 ms from the static state.
 
-    xb, xs, ys (µm-level 1X orbits): < 0.1 % of the amplitude. yb is pinned by the stiff lower edges (a 27 nm
-    orbit dominated by the 12 kHz contact modes, h ω_max = 0.47): < 0.5 % (0.15 % measured; 4th order).
+    Every channel < 0.1 % of its amplitude: xb, xs, ys (µm-level 1X orbits) and yb, pinned by the stiff lower
+    edges (a 27 nm orbit dominated by the 12 kHz contact modes; the substep rule keeps h ω_max <= 0.3 for it).
     """
     p = PlantParams()
     n_sub = PlantSim(p).n_sub
     a = _closed_loop(p, Support.ntzcb(), 1200, n_sub)
     b = _closed_loop(p, Support.ntzcb(), 1200, 2 * n_sub)
     ref = PlantSim(p, support=Support.ntzcb()).true_measurement()
-    for j, tol, min_amp in ((0, 1e-3, 1e-6), (1, 5e-3, 1e-8), (2, 1e-3, 0.1e-6), (3, 1e-3, 0.1e-6)):
+    for j, tol, min_amp in ((0, 1e-3, 1e-6), (1, 1e-3, 1e-8), (2, 1e-3, 0.1e-6), (3, 1e-3, 0.1e-6)):
         amp = np.max(np.abs(a[:, j] - ref[j]))
         assert amp > min_amp
         assert np.max(np.abs(a[:, j] - b[:, j])) < tol * amp
@@ -193,8 +193,8 @@ def test_halving_the_step_changes_the_unbalance_response_by_less_than_0p1_percen
 
 def test_automatic_substeps_rule() -> None:
     sim = PlantSim(PlantParams())
-    assert sim.n_sub == 8  # ω_max = 7.5e4 rad/s (engaged contact mode), ceil(ω_max dt / 0.5)
-    assert PlantSim(PlantParams(), rate_hz=10000.0).n_sub == 16
+    assert sim.n_sub == 13  # ω_max = 7.5e4 rad/s (engaged contact mode), ceil(ω_max dt / 0.3)
+    assert PlantSim(PlantParams(), rate_hz=10000.0).n_sub == 26
 
 
 # ---- engagement --------------------------------------------------------------------------------------------
