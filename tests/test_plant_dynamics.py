@@ -193,8 +193,8 @@ def test_halving_the_step_changes_the_unbalance_response_by_less_than_0p1_percen
 
 def test_automatic_substeps_rule() -> None:
     sim = PlantSim(PlantParams())
-    assert sim.n_sub == 13  # ω_max = 7.5e4 rad/s (engaged contact mode), ceil(ω_max dt / 0.3)
-    assert PlantSim(PlantParams(), rate_hz=10000.0).n_sub == 26
+    assert sim.n_sub == 10  # ω_max = 7.5e4 rad/s (engaged contact mode), ceil(ω_max dt / 0.4)
+    assert PlantSim(PlantParams(), rate_hz=10000.0).n_sub == 19
 
 
 # ---- engagement --------------------------------------------------------------------------------------------

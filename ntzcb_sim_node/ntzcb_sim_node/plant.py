@@ -28,7 +28,7 @@ pack_params = K.pack_params
 
 ABSURD_COMMAND = K.ADV_ABSURD_COMMAND  # PlantSim.advance warning bits
 PENETRATION = K.ADV_PENETRATION
-SUBSTEP_OMEGA_H = 0.3  # automatic substeps: largest |λ| * h <= this (RK4; halving h then changes yb < 0.1 %)
+SUBSTEP_OMEGA_H = 0.4  # automatic substeps: largest |λ| * h <= this (RK4; halving h then changes yb < 0.1 %)
 _SHAPE = (N_COMMAND,)
 _LEVITATED = Support.levitated()
 
@@ -111,7 +111,7 @@ def stiffest_rate(params: PlantParams) -> float:
 
 
 def auto_substeps(params: PlantParams, dt: float) -> int:
-    """Substep rule: ``n = max(1, ceil(ω_max dt / 0.3))`` with ω_max = :func:`stiffest_rate` (RK4, ω h <= 0.3)."""
+    """Substep rule: ``n = max(1, ceil(ω_max dt / 0.4))`` with ω_max = :func:`stiffest_rate` (RK4, ω h <= 0.4)."""
     return max(1, math.ceil(stiffest_rate(params) * dt / SUBSTEP_OMEGA_H))
 
 
