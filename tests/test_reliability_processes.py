@@ -139,8 +139,11 @@ def test_nodes_stopped_or_killed_during_a_run(sigs: tuple[signal.Signals | None,
     order: list[tuple[float | str, str]] = [(0.002, "failure_injector"), (0.004, "controller"),
                                             ("left_amb_failure", "plant")]  # the plant: once the watchdog reacted
     actions = [(t, exe, sig) for (t, exe), sig in zip(order, sigs, strict=True) if sig is not None]
+    # amb.air_gap 1 m: with the controller gone the right end holds its last current and drifts; the plant must
+    # still be running when the third signal comes, however late the watcher sees the watchdog's event.
     res, bag, _ = run_and_signal(tmp_path, actions, {"sim.duration": 0.0, "sim.command_timeout": 0.3,
-                                                     "amb.kd": 0.0, "rotor.gravity": 0.0, "rotor.unbalance": 0.0})
+                                                     "amb.kd": 0.0, "rotor.gravity": 0.0, "rotor.unbalance": 0.0,
+                                                     "amb.air_gap": 1.0})
     # Each stopped node is named; the plant's end ends the run; exit code 1; the bag is printed.
     expected = [f"process '{exe}' {HOW[sig]} before the end of the run" for _t, exe, sig in actions]
     assert res.code == 1, res.err
