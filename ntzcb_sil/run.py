@@ -49,10 +49,6 @@ EXECUTABLES = (("ntzcb_sim_node", "plant"), ("amb_controller_node", "controller"
 SPIN_BATCH = 50
 
 
-class RunError(RuntimeError):
-    """The run could not complete (a peer died, a timeout, lost data)."""
-
-
 @dataclass
 class RunResult:
     bag: Path | None
@@ -130,8 +126,6 @@ def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool 
     flat = dict(cfg.flat)
     flat["sim.min_subscribers"] = 2 if bag is not None else 1
     flat["sim.wait_for_recorder"] = bag is not None
-    if cfg.sim.duration <= 0 and wall_timeout is None:
-        wall_timeout = None  # runs until SIGINT
     meta = {"scenario": scenario, "version": project_version(), "time_mode": cfg.sim.time_mode,
             "rate_hz": str(cfg.pid.rate_hz), "in_process": str(in_process),
             "parameters": json.dumps(flat, sort_keys=True), "failures": json.dumps(cfg.failures()),

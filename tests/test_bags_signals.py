@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import random
 import signal
@@ -19,10 +18,10 @@ from rosbags.highlevel import AnyReader
 from ntzcb_sil.bagformat import CHUNK_BYTES
 from ntzcb_sil.bagread import UnfinishedBagError, read_bag, run_config
 from ntzcb_sil.repair import is_complete
+from scripts import load_script
 
 pytestmark = pytest.mark.timeout(120)
 CLI = str(Path(sys.executable).with_name("ntzcb-sil"))
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def _children(pid: int) -> list[int]:
@@ -146,11 +145,7 @@ def test_sigkill_leaves_a_bag_readable_after_repair(tmp_path: Path, ros_domain: 
 
 
 def _loss_tool() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("measure_bag_loss", ROOT / "tools" / "measure_bag_loss.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("tools/measure_bag_loss.py")
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
