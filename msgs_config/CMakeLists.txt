@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CoilCurrentCommand.msg"
   "msg/PlantState.msg"
   "msg/FailureEvent.msg"
+  "msg/RecordBatch.msg"
   "srv/InjectFailure.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )

@@ -8,14 +8,18 @@
 4. recorder overhead (closed loop in-process with and without a bag);
 5. free-running mode: period jitter p50/p99/max and overruns at the nominal rate and at a lower rate.
 
-Each figure is the median of ``--reps`` repetitions with min and max. Figures are ratios measured in the
-same run on the same machine; absolute numbers move with the machine's load.
+The machines are noisy (a 2-core VM: the same run moves by 10-20 % from one repetition to the next, and
+drifts over a minute), so the figures of (1), (2) and (4) are measured in *rounds*: each round runs every
+variant once, in a shuffled order, and every ratio (loop / ceiling, with / without a bag) is taken inside
+one round. Each figure is the median over ``--reps`` rounds, with min and max; the ratios are medians of
+the per-round ratios. Absolute numbers move with the machine's load; the ratios are what to compare.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import random
 import statistics
 import subprocess
 import sys
@@ -32,10 +36,6 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def _stats(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "min": min(values), "max": max(values), "n": len(values)}
-
-
-def _repeat(fn: Callable[[], float], reps: int) -> dict[str, float]:
-    return _stats([fn() for _ in range(reps)])
 
 
 def _loop_steps_per_s(duration: float, in_process: bool, bag: bool, sets: dict[str, Any] | None = None,
@@ -86,34 +86,63 @@ def _core(reps: int) -> dict[str, Any]:
     return {"runs": runs}
 
 
-def run_bench(reps: int, n_pingpong: int, duration: float, free_duration: float) -> dict[str, Any]:
+# The variants of one round: name -> what it measures.
+ROUND = ("pingpong_in_process", "pingpong_cross_process", "loop_in_process", "loop_in_process_bag",
+         "loop_in_process_dds", "loop_cross_process", "loop_cross_process_bag")
+
+
+def _round(rng: random.Random, n_pingpong: int, duration: float) -> dict[str, float]:
+    """Every variant once, in a shuffled order. Cross-process loops run ``duration``, in-process ones
+    4x as long (they are ~8x faster: comparable wall time, so the same exposure to the machine's noise)."""
     from .pingpong import ping_pong
 
-    t0 = time.monotonic()
-    out: dict[str, Any] = {"machine": {"python": sys.version.split()[0]}, "reps": reps}
-    out["pingpong_round_trips_per_s"] = {
-        "in_process": _repeat(lambda: ping_pong(n_pingpong, True), reps),
-        "cross_process": _repeat(lambda: ping_pong(n_pingpong, False), reps),
+    runs: dict[str, Callable[[], float]] = {
+        "pingpong_in_process": lambda: ping_pong(n_pingpong * 4, True),
+        "pingpong_cross_process": lambda: ping_pong(n_pingpong, False),
+        "loop_in_process": lambda: _loop_steps_per_s(duration * 4, True, False),
+        "loop_in_process_bag": lambda: _loop_steps_per_s(duration * 4, True, True),
+        "loop_in_process_dds": lambda: _loop_steps_per_s(duration * 4, True, False, intra=False),
+        "loop_cross_process": lambda: _loop_steps_per_s(duration, False, False),
+        "loop_cross_process_bag": lambda: _loop_steps_per_s(duration, False, True),
     }
+    order = list(ROUND)
+    rng.shuffle(order)
+    return {name: runs[name]() for name in order}
+
+
+def run_bench(reps: int, n_pingpong: int, duration: float, free_duration: float, seed: int = 1) -> dict[str, Any]:
+    t0 = time.monotonic()
+    out: dict[str, Any] = {"machine": {"python": sys.version.split()[0]}, "reps": reps,
+                           "protocol": "rounds of every variant in shuffled order; ratios within a round"}
+    rng = random.Random(seed)
+    rounds = [_round(rng, n_pingpong, duration) for _ in range(reps)]
+    out["rounds"] = rounds
+
+    def col(name: str) -> list[float]:
+        return [r[name] for r in rounds]
+
+    def ratio(a: str, b: str) -> dict[str, float]:
+        return _stats([r[a] / r[b] for r in rounds])
+
+    out["pingpong_round_trips_per_s"] = {"in_process": _stats(col("pingpong_in_process")),
+                                         "cross_process": _stats(col("pingpong_cross_process"))}
     rate = 20000.0
     loop: dict[str, Any] = {}
     # in_process: composed nodes over the intra-process bus (the default of --in-process; no DDS in the loop);
     # in_process_dds: composed nodes over DDS; cross_process: separate processes (the default of run).
-    variants = (("in_process", True, True, "in_process"), ("in_process_dds", True, False, "in_process"),
-                ("cross_process", False, False, "cross_process"))
-    for name, inproc, intra, ceiling_name in variants:
-        sps = _repeat(lambda i=inproc, b=intra: _loop_steps_per_s(duration, i, False, intra=b), reps)  # type: ignore[misc]
-        ceiling = out["pingpong_round_trips_per_s"][ceiling_name]["median"]
+    for name, ceiling in (("in_process", "in_process"), ("in_process_dds", "in_process"),
+                          ("cross_process", "cross_process")):
+        sps = _stats(col(f"loop_{name}"))
         loop[name] = {"steps_per_s": sps, "real_time_factor": sps["median"] / rate,
-                      "ratio_to_pingpong_ceiling": sps["median"] / ceiling}
+                      "ratio_to_pingpong_ceiling": ratio(f"loop_{name}", f"pingpong_{ceiling}")}
     out["closed_loop_20kHz"] = loop
     out["plant_core"] = _core(1 if reps < 3 else 2)
     overhead: dict[str, Any] = {}
-    for name, inproc in (("in_process", True), ("cross_process", False)):
-        with_bag = _repeat(lambda i=inproc: _loop_steps_per_s(duration, i, True), reps)  # type: ignore[misc]
-        without = loop[name]["steps_per_s"]
-        overhead[name] = {"steps_per_s_without": without, "steps_per_s_with_recording": with_bag,
-                          "overhead_fraction": 1.0 - with_bag["median"] / without["median"]}
+    for name in ("in_process", "cross_process"):
+        cost = _stats([1.0 - r[f"loop_{name}_bag"] / r[f"loop_{name}"] for r in rounds])
+        overhead[name] = {"steps_per_s_without": _stats(col(f"loop_{name}")),
+                          "steps_per_s_with_recording": _stats(col(f"loop_{name}_bag")),
+                          "overhead_fraction": cost}
     out["recorder_overhead"] = overhead
     out["free_running"] = [_free(free_duration, 20000.0), _free(free_duration, 2000.0)]
     out["bench_wall_s"] = time.monotonic() - t0
@@ -125,12 +154,15 @@ def _print(r: dict[str, Any]) -> None:
     print(f"ping-pong ceiling: in-process {pp['in_process']['median']:.0f}/s, "
           f"cross-process {pp['cross_process']['median']:.0f}/s")
     for name, v in r["closed_loop_20kHz"].items():
+        rc = v["ratio_to_pingpong_ceiling"]
         print(f"closed loop {name}: {v['steps_per_s']['median']:.0f} steps/s, RTF {v['real_time_factor']:.3f}, "
-              f"{100 * v['ratio_to_pingpong_ceiling']:.0f}% of the ceiling")
+              f"{100 * rc['median']:.0f}% of the ceiling ({100 * rc['min']:.0f}-{100 * rc['max']:.0f}% over rounds)")
     for run in r["plant_core"]["runs"][:1]:
         print(f"plant core: {json.dumps(run)[:300]}")
     for name, ro in r["recorder_overhead"].items():
-        print(f"recorder overhead ({name}): {100 * ro['overhead_fraction']:.1f}%")
+        of = ro["overhead_fraction"]
+        print(f"recorder overhead ({name}): {100 * of['median']:.1f}% ({100 * of['min']:.1f} to "
+              f"{100 * of['max']:.1f}% over rounds)")
     for f in r["free_running"]:
         print(f"free-running at {f['rate_hz']:.0f} Hz: sustained {f['sustained_steps_per_s']:.0f} steps/s, "
               f"jitter {f['period_jitter_us']}, overruns {f['overruns']}")
@@ -148,8 +180,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     p = sub.add_parser("bench", help="measure the loop against the transport ceiling (JSON)")
     p.add_argument("--out", type=Path, default=Path("bench.json"))
-    p.add_argument("--reps", type=int, default=3)
-    p.add_argument("--pingpong", type=int, default=5000, help="round trips per ping-pong measurement")
-    p.add_argument("--duration", type=float, default=0.25, help="simulated seconds per closed-loop run")
+    p.add_argument("--reps", type=int, default=5, help="rounds (every variant once per round)")
+    p.add_argument("--pingpong", type=int, default=5000,
+                   help="round trips per cross-process ping-pong measurement (in-process: 4x)")
+    p.add_argument("--duration", type=float, default=0.5,
+                   help="simulated seconds per cross-process closed-loop run (in-process: 4x)")
     p.add_argument("--free-duration", type=float, default=0.05, help="simulated seconds of the free-running runs")
     p.set_defaults(handler=cmd_bench)

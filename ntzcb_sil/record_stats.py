@@ -16,6 +16,8 @@ import json
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import numpy as np
+
 from .bagformat import TOPIC_CLOCK, TOPIC_COMMAND, TOPIC_SENSORS, TOPIC_STATE
 
 
@@ -40,6 +42,25 @@ class SeqTrack:
             self.missing += (seq - self.last) // step - 1
         self.last = seq
 
+    def add_many(self, seqs: np.ndarray, step: int = 1) -> None:
+        """:meth:`add` of each of ``seqs`` in order, with array operations (a tap batch at a time)."""
+        if not len(seqs):
+            return
+        s = seqs.astype(np.int64)
+        if self.first < 0:
+            self.first = self.last = int(s[0])
+            s = s[1:]
+            if not len(s):
+                return
+        before = np.maximum.accumulate(np.concatenate(([self.last], s)))[:-1]  # ``last`` before each one
+        late = s <= before
+        self.out_of_order += int(late.sum())
+        jump = (s - before)[~late]
+        gap = jump != step
+        self.gaps += int(gap.sum())
+        self.missing += int((jump[gap] // step - 1).sum())
+        self.last = max(self.last, int(s.max()))
+
 
 @dataclass
 class RecordStats:
@@ -48,6 +69,8 @@ class RecordStats:
     messages: dict[str, int] = field(default_factory=dict)
     sensors: SeqTrack = field(default_factory=SeqTrack)
     commands: SeqTrack = field(default_factory=SeqTrack)
+    tap: SeqTrack = field(default_factory=SeqTrack)  # batches of the plant's record tap (/plant/tap)
+    malformed: int = 0  # messages too short to hold a stamp (not written) or a sequence number
     flushes: int = 0
 
     def check_sensor(self, seq: int) -> None:
@@ -60,6 +83,11 @@ class RecordStats:
         if s.missing or s.out_of_order:
             problems.append(f"DATA LOSS: {TOPIC_SENSORS}: {s.gaps} gap(s), {s.missing} sample(s) missing, "
                             f"{s.out_of_order} repeated/out of order (seq {s.first}..{s.last})")
+        if self.tap.missing or self.tap.out_of_order:
+            problems.append(f"DATA LOSS: /plant/tap: {self.tap.missing} batch(es) missing, {self.tap.out_of_order} "
+                            f"repeated/out of order (batches {self.tap.first}..{self.tap.last})")
+        if self.malformed:
+            problems.append(f"{self.malformed} malformed message(s) (too short for a stamp or sequence number)")
         if self.commands.out_of_order:
             problems.append(f"DATA LOSS: {TOPIC_COMMAND}: {self.commands.out_of_order} repeated/out-of-order seq")
         if not summary:
@@ -75,7 +103,8 @@ class RecordStats:
 
     def to_json(self) -> str:
         return json.dumps({"messages": self.messages, "sensors": asdict(self.sensors),
-                           "commands": asdict(self.commands), "flushes": self.flushes}, sort_keys=True)
+                           "commands": asdict(self.commands), "tap": asdict(self.tap),
+                           "malformed": self.malformed, "flushes": self.flushes}, sort_keys=True)
 
 
 def every(steps: int, decimation: int) -> int:

@@ -12,6 +12,10 @@
   and at least every ``flush_period`` wall seconds (sqlite3: a commit). A killed recorder loses at most that
   open chunk; ``ntzcb-sil repair BAG`` rebuilds a complete bag from what reached the file.
 * Sequence numbers and counts are accounted (:mod:`ntzcb_sil.record_stats`); gaps are reported.
+* The loop topics normally arrive through the plant's record tap (``/plant/tap``, :mod:`ntzcb_sim_node.tap`):
+  a batch of a few hundred messages per delivery, written with array operations
+  (:mod:`ntzcb_sil.mcap_batch`) instead of one Python call chain per message. ``RecorderNode(tap=False)``
+  subscribes to the loop topics themselves (a plant without a tap).
 """
 
 from __future__ import annotations
@@ -21,31 +25,38 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from ament_index_python.packages import get_package_share_directory
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from msgs_config.msg import CoilCurrentCommand, FailureEvent, PlantState, RotorDisplacement
+from msgs_config.msg import CoilCurrentCommand, FailureEvent, PlantState, RecordBatch, RotorDisplacement
 from ntzcb_sim_node.intra import IntraBus
 from ntzcb_sim_node.ros_env import apply_ros_env_defaults
 from ntzcb_sim_node.ros_util import (
     EVENT_QOS,
     LOOP_QOS,
+    TAP_QOS,
     TOPIC_CLOCK,
     TOPIC_COMMAND,
     TOPIC_EVENTS,
     TOPIC_SENSORS,
     TOPIC_STATE,
+    TOPIC_TAP,
 )
+from ntzcb_sim_node.tap import Batch, decode_batch
 
 from .bagformat import CHUNK_BYTES, CONFIG_TYPE, FLUSH_PERIOD, JSON_KEYS, TOPIC_CONFIG
 from .cdr_peek import cdr_string, header_seq, stamp_ns
+from .mcap_batch import BatchWriter
+from .mcap_kernel import peek_many
+from .mcap_kernel import warm_up as kernels_warm_up
 from .record_stats import RecordStats
 
 READY_SETTLE = 0.3  # [wall s] the recorder's subscriptions stay matched this long before recorder_ready
@@ -58,6 +69,7 @@ RECORDED = (
     (TOPIC_EVENTS, FailureEvent, "msgs_config/msg/FailureEvent", EVENT_QOS),
     (TOPIC_CLOCK, Clock, "rosgraph_msgs/msg/Clock", LOOP_QOS),
 )
+TAPPED = (TOPIC_SENSORS, TOPIC_COMMAND, TOPIC_STATE, TOPIC_CLOCK)  # what the plant's record tap carries
 _RECORD_OVERHEAD = 31  # bytes of an MCAP message record beyond the payload
 
 
@@ -89,7 +101,8 @@ class BagRecorder:
         self.chunk_bytes = chunk_bytes
         self.flush_period = flush_period
         self.ts = typestore()
-        self.writer = Writer(path, version=9, storage_plugin=plugin)
+        kernels_warm_up()  # load the compiled byte kernels now, not inside the first batch of the run
+        self.writer = BatchWriter(path, version=9, storage_plugin=plugin)
         self.writer.open()
         wanted = topics if topics is not None else tuple((t, name) for t, _c, name, _q in RECORDED)
         self.conns = {topic: self.writer.add_connection(topic, msgtype, typestore=self.ts)
@@ -118,15 +131,55 @@ class BagRecorder:
         if self._pending >= self.chunk_bytes:
             self.flush()
 
+    def write_batch(self, batch: Batch) -> None:
+        """Write the messages of one tap batch, each under its topic, and account for them."""
+        if self.closed:
+            return
+        self.stats.tap.add_many(np.array([batch.seq]))
+        sizes = np.frombuffer(batch.sizes, np.uint32).astype(np.int64)
+        if not len(sizes):
+            return
+        topic_of = np.frombuffer(batch.index, np.uint8)
+        data = np.frombuffer(batch.data, np.uint8)
+        sequenced = np.array([t in (TOPIC_SENSORS, TOPIC_COMMAND) for t in batch.topics])
+        stamps, seqs = peek_many(sizes, data, sequenced[topic_of])
+        conn_id = np.array([self.conns[t].id if t in self.conns else 0 for t in batch.topics], np.int64)
+        channels = conn_id[topic_of]
+        keep = (stamps >= 0) & (channels > 0)
+        self.stats.malformed += int(np.count_nonzero(stamps < 0))
+        payload: bytes | memoryview = batch.data
+        if not keep.all():  # too short for a stamp, or a topic we do not record: left out
+            ends = np.cumsum(sizes)
+            payload = b"".join(batch.data[e - n:e] for e, n in zip(ends[keep].tolist(), sizes[keep].tolist(),
+                                                                  strict=True))
+            topic_of, sizes, stamps, seqs, channels = (topic_of[keep], sizes[keep], stamps[keep], seqs[keep],
+                                                       channels[keep])
+        if not len(sizes):
+            return
+        messages = self.stats.messages
+        counts = np.bincount(topic_of, minlength=len(batch.topics)).tolist()
+        for topic, count in zip(batch.topics, counts, strict=True):
+            if count:
+                messages[topic] = messages.get(topic, 0) + count
+                track = {TOPIC_SENSORS: self.stats.sensors, TOPIC_COMMAND: self.stats.commands}.get(topic)
+                if track is not None:
+                    mine = seqs[topic_of == batch.topics.index(topic)]
+                    self.stats.malformed += int(np.count_nonzero(mine < 0))
+                    track.add_many(mine[mine >= 0])
+        self.writer.write_many(channels, stamps, sizes, payload)
+        self._pending += len(payload) + _RECORD_OVERHEAD * len(sizes)
+        if self._pending >= self.chunk_bytes:
+            self.flush()
+
     # ------------------------------------------------------------------ durability
     def flush(self) -> None:
         """Put everything written so far into the file (MCAP: close the chunk; sqlite3: commit)."""
         storage: Any = self.writer.storage
         if self.closed or storage is None:
             return
-        chunk = getattr(storage, "chunk", None)
-        if chunk is not None:  # rosbags McapWriter: a PendingChunk in memory until closed
-            if chunk.bio.tell():
+        pending = getattr(storage, "pending", None)
+        if pending is not None:  # BatchMcapWriter: a chunk in memory until closed
+            if pending():
                 storage.close_chunk()
             storage.bio.flush()
         conn = getattr(storage, "conn", None)
@@ -183,17 +236,22 @@ class RecorderNode(Node):
     """Subscribes raw to every recorded topic and hands the bytes to a :class:`BagRecorder`."""
 
     def __init__(self, recorder: BagRecorder, context: Context | None = None, name: str = "recorder",
-                 bus: IntraBus | None = None) -> None:
+                 bus: IntraBus | None = None, tap: bool = False) -> None:
         super().__init__(name, context=context)
         self.recorder = recorder
         self.run_complete: str | None = None
-        # Composed in-process, the loop topics come from the intra-process bus (ntzcb_sim_node.intra).
-        self.on_bus = set() if bus is None else {TOPIC_SENSORS, TOPIC_COMMAND, TOPIC_STATE, TOPIC_CLOCK}
+        # The loop topics come from the plant's record tap (tap=True: sim.record_tap) or their own topics;
+        # composed in-process, from the intra-process bus (ntzcb_sim_node.intra).
+        sources = [(topic, msg_type, qos) for topic, msg_type, _name, qos in RECORDED
+                   if not (tap and topic in TAPPED)] + ([(TOPIC_TAP, RecordBatch, TAP_QOS)] if tap else [])
+        self.on_bus = set() if bus is None else ({TOPIC_TAP} if tap else set(TAPPED))
         for topic in self.on_bus:
             assert bus is not None
             bus.subscribe(topic, self._callback(topic))
+        wanted = [source for source in sources if source[0] not in self.on_bus]
         self.subs = {topic: self.create_subscription(msg_type, topic, self._callback(topic), qos, raw=True)
-                     for topic, msg_type, _name, qos in RECORDED if topic not in self.on_bus}
+                     for topic, msg_type, qos in wanted}
+        self.tap = tap
         self.ready = False
         self._events_pub = self.create_publisher(FailureEvent, TOPIC_EVENTS, EVENT_QOS)
         self._matched_since: float | None = None
@@ -210,7 +268,7 @@ class RecorderNode(Node):
         through their own discovery, usually within milliseconds but later on a loaded machine (a
         controller that had not yet matched us lost its first commands). So the condition must hold for
         ``READY_SETTLE`` seconds first; the end-of-run accounting still catches anything lost."""
-        need = {TOPIC_SENSORS: 1, TOPIC_COMMAND: 1, TOPIC_STATE: 1, TOPIC_CLOCK: 1, TOPIC_EVENTS: 2}
+        need = {TOPIC_SENSORS: 1, TOPIC_COMMAND: 1, TOPIC_STATE: 1, TOPIC_CLOCK: 1, TOPIC_TAP: 1, TOPIC_EVENTS: 2}
         if not all(self.subs[t].get_publisher_count() >= n for t, n in need.items() if t in self.subs):
             self._matched_since = None
             return
@@ -232,6 +290,15 @@ class RecorderNode(Node):
 
     def _callback(self, topic: str) -> Any:
         rec = self.recorder
+        if topic == TOPIC_TAP:
+            def on_tap(raw: bytes) -> None:
+                try:
+                    batch = decode_batch(raw)
+                except ValueError:  # counted; the accounting then reports the samples it held as lost
+                    rec.stats.malformed += 1
+                    return
+                rec.write_batch(batch)
+            return on_tap
         sequenced = {TOPIC_SENSORS: rec.stats.sensors.add, TOPIC_COMMAND: rec.stats.commands.add}
         if topic in sequenced:  # sample-indexed topics: account for every seq
             check, write = sequenced[topic], rec.write

@@ -124,8 +124,11 @@ def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool 
     """
     apply_ros_env_defaults()
     flat = dict(cfg.flat)
-    flat["sim.min_subscribers"] = 2 if bag is not None else 1
+    # The recorder takes the loop messages from the plant's record tap (/plant/tap), not as one more reader
+    # of every sample: the controller is the only sensor subscriber the plant waits for.
+    flat["sim.min_subscribers"] = 1
     flat["sim.wait_for_recorder"] = bag is not None
+    flat["sim.record_tap"] = bag is not None
     meta = {"scenario": scenario, "version": project_version(), "time_mode": cfg.sim.time_mode,
             "rate_hz": str(cfg.pid.rate_hz), "in_process": str(in_process),
             "parameters": json.dumps(flat, sort_keys=True), "failures": json.dumps(cfg.failures()),
@@ -147,7 +150,7 @@ def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool 
             executor = make_executor(context)
             # Free-running is for latency studies: it keeps the DDS path even in-process.
             bus = IntraBus() if in_process and intra and cfg.sim.time_mode != "free" else None
-            rec_node = RecorderNode(recorder, context=context, bus=bus) if recorder is not None else None
+            rec_node = RecorderNode(recorder, context=context, bus=bus, tap=True) if recorder is not None else None
             if rec_node is not None:
                 nodes.append(rec_node)
             plant: Any = None

@@ -6,6 +6,7 @@ import json
 import threading
 import time
 from collections.abc import Iterator
+from itertools import accumulate
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
 
 from msgs_config.msg import RotorDisplacement
+from ntzcb_sil import recorder as recorder_module
 from ntzcb_sil import scenario as scen
 from ntzcb_sil.bagdiff import Tolerance, diff_bags, differs
 from ntzcb_sil.bagread import read_bag, run_config
@@ -25,9 +27,10 @@ from ntzcb_sil.cli import main
 from ntzcb_sil.controller_replay import replay_pure, replay_ros
 from ntzcb_sil.player import BagPlayer, PlayOptions, message_class
 from ntzcb_sil.record_stats import every
-from ntzcb_sil.recorder import BagRecorder, RecorderNode
+from ntzcb_sil.recorder import BagRecorder
 from ntzcb_sil.run import run_graph
 from ntzcb_sim_node.ros_util import EVENT_QOS, LOOP_QOS
+from ntzcb_sim_node.tap import Batch, decode_batch, encode_batch
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -231,15 +234,15 @@ def test_report_writes_plots_and_summary(run_bag: Path, tmp_path: Path, capfd: p
 
 def test_lost_message_fails_the_run_loudly(tmp_path: Path, ros_domain: int, monkeypatch: pytest.MonkeyPatch,
                                            capfd: pytest.CaptureFixture[str]) -> None:
-    original = RecorderNode._callback
+    def lossy(raw: bytes) -> Batch:  # the recorder never sees sensor sample 37 (it is not in its tap batch)
+        b = decode_batch(raw)
+        ends = list(accumulate(b.sizes))
+        msgs = [(i, b.data[e - n:e]) for i, n, e in zip(b.index, b.sizes, ends, strict=True)]
+        kept = [(i, m) for i, m in msgs if not (b.topics[i] == "/sensors/displacement" and header_seq(m) == 37)]
+        return decode_batch(encode_batch(b.stamp_ns, b.seq, b.topics, bytes(i for i, _m in kept),
+                                         [m for _i, m in kept]))
 
-    def lossy(self: RecorderNode, topic: str) -> Any:  # the recorder never sees sensor sample 37
-        cb = original(self, topic)
-        if topic != "/sensors/displacement":
-            return cb
-        return lambda raw: None if header_seq(raw) == 37 else cb(raw)
-
-    monkeypatch.setattr(RecorderNode, "_callback", lossy)
+    monkeypatch.setattr(recorder_module, "decode_batch", lossy)
     code = main(["run", "paper_ntzcb", "--duration", "0.005", "--in-process", "--bag", str(tmp_path / "b")])
     err = capfd.readouterr().err
     assert code == 1

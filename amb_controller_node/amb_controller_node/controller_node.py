@@ -12,6 +12,7 @@ The PID gains ``controller.kp/ki/kd/tau_d`` can be changed while running (``ros2
 
 from __future__ import annotations
 
+import gc
 import math
 from collections.abc import Callable
 from dataclasses import replace
@@ -79,6 +80,7 @@ class ControllerNode(Node):
         """``controller_ready`` once every expected command subscriber (plant, recorder) is matched."""
         if self._on_bus or self.pub.get_subscription_count() >= self.cfg.sim.min_subscribers:
             self._ready_timer.cancel()
+            gc.freeze()  # set-up objects leave the collector's generations: no long gen-2 pause mid-loop
             self._events.publish(FailureEvent(kind="controller_ready", source="controller",
                                               detail=f"{self.pub.get_subscription_count()} command subscriber(s)"))
 

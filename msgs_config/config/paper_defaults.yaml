@@ -67,10 +67,12 @@
       initial_support: levitated
       max_command_age: 40
       min_subscribers: 1
+      record_tap: false
       spin_down_after_failure: false
       start_timeout: 30.0
       state_decimation: 20
       substeps: 0
+      tap_batch: 1000
       time_mode: lockstep
       wait_for_injector: true
       wait_for_recorder: false

@@ -65,6 +65,8 @@ class SimParams:
     start_timeout: float = 30.0  # wall seconds to wait for the controller (and injector) at start [s]
     min_subscribers: int = 1  # lockstep: sensor subscribers (controller, recorder, ...) to wait for at start
     spin_down_after_failure: bool = False  # apply rotor.spin_down_rate after a left-AMB failure
+    record_tap: bool = False  # publish the loop messages in batches on /plant/tap for a recorder (tap.py)
+    tap_batch: int = 1000  # samples per /plant/tap batch (also sent at the end of the run, and 10x a second)
 
     def __post_init__(self) -> None:
         one_of("sim.time_mode", self.time_mode, TIME_MODES)
@@ -78,6 +80,7 @@ class SimParams:
         _int_range("sim.substeps", self.substeps, 0, 10000)
         positive("sim.start_timeout", self.start_timeout)
         _int_range("sim.min_subscribers", self.min_subscribers, 0, 64)
+        _int_range("sim.tap_batch", self.tap_batch, 1, 100000)
 
 
 @dataclass(frozen=True)
@@ -174,6 +177,8 @@ DESCRIPTIONS: dict[str, str] = {
     "sim.start_timeout": "wait for the peers at start [wall s]",
     "sim.min_subscribers": "lockstep: sensor subscribers to wait for before the first sample",
     "sim.spin_down_after_failure": "apply rotor.spin_down_rate after a left-AMB failure",
+    "sim.record_tap": "publish the loop messages in batches on /plant/tap for a recorder",
+    "sim.tap_batch": "samples per /plant/tap batch",
     "failure.time": "simulation time of the scenario failure (< 0: none) [s]",
     "failure.kind": "kind of the scenario failure",
     "failure.target": "target of the scenario failure",

@@ -24,6 +24,7 @@ Stopped by SIGINT/SIGTERM before the end, the plant publishes a ``plant_stopped`
 
 from __future__ import annotations
 
+import gc
 import json
 import time
 from collections.abc import Callable
@@ -38,7 +39,7 @@ from rclpy.serialization import serialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
-from msgs_config.msg import CoilCurrentCommand, FailureEvent, PlantState, RotorDisplacement
+from msgs_config.msg import CoilCurrentCommand, FailureEvent, PlantState, RecordBatch, RotorDisplacement
 
 from .config import RunConfig
 from .faults import FailureSpec, check_failure
@@ -48,17 +49,22 @@ from .plant import warm_up
 from .ros_util import (
     EVENT_QOS,
     LOOP_QOS,
+    TAP_QOS,
     TOPIC_CLOCK,
     TOPIC_COMMAND,
     TOPIC_EVENTS,
     TOPIC_SENSORS,
     TOPIC_STATE,
+    TOPIC_TAP,
     load_config,
     run_node,
     sim_stamp,
 )
+from .tap import RecordTap
 from .wire import decode_command, encode_clock, encode_sensor
 
+TAP_TOPICS = (TOPIC_SENSORS, TOPIC_COMMAND, TOPIC_STATE, TOPIC_CLOCK)  # index order of the record tap
+TAP_PERIOD = 0.1  # [wall s] the tap also sends what is pending at least this often (slow or stalled runs)
 SILENT_CHUNK = 1000  # samples integrated per callback while the controller is silent (stalled or dead)
 PLANT_PREFIXES = ("rotor.", "amb.", "ntzcb.", "sensor.", "sim.", "controller.")
 
@@ -103,6 +109,9 @@ class PlantNode(Node):
             self._send_sensor = self._fan_out(TOPIC_SENSORS, self.pub_sensors)
             self._send_clock = self._fan_out(TOPIC_CLOCK, self.pub_clock)
             self._send_state = self._fan_out(TOPIC_STATE, self.pub_state)
+        self.tap: RecordTap | None = None
+        if self.cfg.sim.record_tap:
+            self._setup_tap(bus)
 
         self._period_ns = 1e9 / self.rate
         self._armed = not self.cfg.sim.wait_for_injector
@@ -138,6 +147,32 @@ class PlantNode(Node):
             mirror.publish(raw)
         return send
 
+    def _setup_tap(self, bus: IntraBus | None) -> None:
+        """Every loop message also goes into the record tap (tap.py), sent every sim.tap_batch samples."""
+        tap = self.tap = RecordTap(TAP_TOPICS)
+        self.pub_tap = self.create_publisher(RecordBatch, TOPIC_TAP, TAP_QOS)
+        self._send_tap: Callable[[bytes], None] = (self.pub_tap.publish if bus is None
+                                                   else lambda raw: bus.publish(TOPIC_TAP, raw))
+        self._tap_command = tap.adder(1)
+
+        def tapped(index: int, send: Callable[[bytes], None]) -> Callable[[bytes], None]:
+            add = tap.adder(index)
+
+            def send_and_tap(raw: bytes) -> None:
+                send(raw)
+                add(raw)
+            return send_and_tap
+        self._send_sensor = tapped(0, self._send_sensor)
+        self._send_state = tapped(2, self._send_state)
+        self._send_clock = tapped(3, self._send_clock)
+        self.create_timer(TAP_PERIOD, self._flush_tap)
+
+    def _flush_tap(self) -> None:
+        if self.tap is not None and len(self.tap):
+            raw = self.tap.take(round(self.loop.k * self._period_ns))
+            assert raw is not None
+            self._send_tap(raw)
+
     # ---------------------------------------------------------------- start
     def _try_start(self) -> None:
         waited = time.monotonic() - self._t_start_wall
@@ -156,6 +191,7 @@ class PlantNode(Node):
                 f"controller ready {self._controller_ready})")
         self._start_timer.cancel()
         self._started = True
+        gc.freeze()  # set-up objects (nodes, numba, numpy) leave the collector: no long gen-2 pause mid-loop
         self._t0_run = time.monotonic()
         self.get_logger().info(f"run starts: mode={self.mode} rate={self.rate:g} Hz duration={self.cfg.sim.duration} s")
         if self.mode == "free":
@@ -204,6 +240,8 @@ class PlantNode(Node):
         self._send_sensor(encode_sensor(ns, s.k, xb, yb, xs, ys, *s.valid))
         if s.k % self.cfg.sim.state_decimation == 0:
             self._send_state(serialize_message(self._state_msg(sim_stamp(s.k, self.rate), s.k)))
+        if self.tap is not None and (s.k + 1) % self.cfg.sim.tap_batch == 0:
+            self._flush_tap()
         self._waiting_since = time.monotonic()
 
     def _publish_next(self) -> None:
@@ -243,6 +281,8 @@ class PlantNode(Node):
 
     def _on_command(self, raw: bytes) -> None:
         self.stats["commands"] += 1
+        if self.tap is not None:
+            self._tap_command(raw)
         ns, seq, currents, _left = decode_command(raw)
         u = np.array(currents)
         if self.mode == "free":
@@ -368,6 +408,7 @@ class PlantNode(Node):
             self.summary["command_age_samples"] = {"p50": float(np.percentile(ages, 50)), "max": int(ages.max())}
         if self._free_timer is not None:
             self._free_timer.cancel()
+        self._flush_tap()  # before run_complete: a recorder that has the summary then finds all samples
         self._publish_events([self.loop.plant_event("run_complete", json.dumps(self.summary))])
         self.get_logger().info(f"run complete: {self.summary}")
         self.finished.set_result(self.summary)
@@ -380,11 +421,14 @@ class PlantNode(Node):
         detail = (f"plant stopped by {signame} at sample {self.loop.k} (t={self.loop.t:.6f} s) before the end "
                   f"of the run")
         self.get_logger().warning(detail)
+        self._flush_tap()
         self._publish_events([self.loop.plant_event("plant_stopped", detail)])
 
     def close(self) -> None:
         """Before the node goes: let reliable subscribers (recorder, run command) receive what is in flight."""
-        for pub in (self.pub_sensors, self.pub_state, self.pub_events):
+        self._flush_tap()
+        pubs = [self.pub_sensors, self.pub_state, self.pub_events] + ([self.pub_tap] if self.tap is not None else [])
+        for pub in pubs:
             pub.wait_for_all_acked(Duration(seconds=2.0))
 
 

@@ -37,6 +37,8 @@ from .ros_env import apply_ros_env_defaults
 # Loop topics: reliable with a deep history (0.5 s at 20 kHz), so a subscriber that lags under load
 # (the recorder) still gets every sample; the recorder's accounting reports any loss.
 LOOP_QOS = QoSProfile(depth=10000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+# The record tap (/plant/tap): one batch per sim.tap_batch samples; 1000 batches is 10 s at 20 kHz.
+TAP_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
 # Events: reliable and latched so late joiners (recorder, controller) get the whole schedule.
 EVENT_QOS = QoSProfile(
     depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
@@ -48,6 +50,7 @@ TOPIC_COMMAND = "/amb/command"
 TOPIC_STATE = "/plant/state"
 TOPIC_EVENTS = "/events"
 TOPIC_CLOCK = "/clock"
+TOPIC_TAP = "/plant/tap"
 SERVICE_INJECT = "/inject_failure"
 
 _ARRAY_TYPES = {"kinds": Parameter.Type.STRING_ARRAY, "targets": Parameter.Type.STRING_ARRAY}

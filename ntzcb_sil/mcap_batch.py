@@ -1,0 +1,209 @@
+"""Batched MCAP writing: rosbags' MCAP storage with the per-message work done by numpy, a batch at a time.
+
+rosbags' ``McapWriter.write`` builds every message record, and at each chunk's end every message-index
+entry, with a handful of Python calls (~3.7 us per message measured here: more than the loop's own work
+per sample, in-process). :class:`BatchMcapWriter` keeps its file layout and its summary section (schemas,
+channels, chunk indexes, statistics, footer are still written by rosbags) and replaces the two per-message
+parts: :meth:`write_many` lays out the records of a whole batch of messages in one compiled loop, and
+:meth:`close_chunk` writes each channel's message index as one array. The bytes of a record are those of
+rosbags (``op 0x05``, length, channel id, sequence 0, log time, publish time = log time, data), so any MCAP
+reader, rosbags' included, reads the result (``tests/test_mcap_batch.py``).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from io import BytesIO
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import (
+    McapWriter,
+    PendingChunk,
+    write_record,
+    write_string,
+    write_uint32,
+    write_uint64,
+)
+
+from .mcap_kernel import layout_records
+
+INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
+
+
+def message_records(channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
+                    data: bytes | memoryview) -> tuple[np.ndarray, np.ndarray]:
+    """MCAP message records of ``n`` messages (``data`` concatenated, ``sizes[i]`` bytes each).
+
+    Returns the records as one uint8 array and each record's offset in it (:mod:`.mcap_kernel`)."""
+    return layout_records(np.asarray(channels, np.int64), np.asarray(stamps, np.int64),
+                          np.asarray(sizes, np.int64), np.frombuffer(data, np.uint8))
+
+
+class BatchMcapWriter(McapWriter):
+    """rosbags' MCAP storage writer with batched message records and array-built message indexes."""
+
+    def __init__(self, path: Path, compression: Any) -> None:
+        super().__init__(path, compression)
+        self._index: dict[int, list[np.ndarray]] = defaultdict(list)
+        self._single: list[tuple[int, int, bytes]] = []  # single writes, laid out with the next batch
+        # Message records of the open chunk, after what rosbags put in ``chunk.bio`` (schemas, channels):
+        # kept as arrays and written to the file as they are when the chunk closes (no BytesIO copies).
+        self._records: list[np.ndarray] = []
+        self._records_size = 0
+
+    def add_msgtype(self, connection: Any) -> None:
+        self._spill()
+        super().add_msgtype(connection)
+
+    def add_connection(self, connection: Any, offered_qos_profiles: str) -> None:
+        self._spill()
+        super().add_connection(connection, offered_qos_profiles)
+
+    def _spill(self) -> None:
+        """Move the pending records into ``chunk.bio`` (before rosbags writes a schema/channel record there)."""
+        self._write_singles()
+        for records in self._records:
+            self.chunk.bio.write(records.data)
+        self._records, self._records_size = [], 0
+
+    def _chunk_size(self) -> int:
+        return self.chunk.bio.tell() + self._records_size
+
+    def write(self, connection: Any, timestamp: int, data: bytes | memoryview) -> None:
+        self._single.append((connection.id, timestamp, bytes(data)))
+        if len(self._single) >= 256:
+            self._write_singles()
+
+    def _write_singles(self) -> None:
+        single, self._single = self._single, []
+        if single:
+            self._write_many(np.array([c for c, _t, _d in single], np.uint16),
+                             np.array([t for _c, t, _d in single], np.int64),
+                             np.array([len(d) for _c, _t, d in single], np.int64), b"".join(d for _c, _t, d in single))
+
+    def write_many(self, channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
+                   data: bytes | memoryview) -> None:
+        """Append ``len(sizes)`` messages to the open chunk (``channels``: connection ids; ``stamps``: ns)."""
+        self._write_singles()
+        self._write_many(channels, stamps, sizes, data)
+
+    def _write_many(self, channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
+                    data: bytes | memoryview) -> None:
+        if not len(sizes):
+            return
+        records, offsets = message_records(channels, stamps, sizes, data)
+        chunk = self.chunk
+        offsets += self._chunk_size()
+        self._records.append(records)
+        self._records_size += len(records)
+        lo, hi = int(stamps.min()), int(stamps.max())
+        chunk.message_start_time = min(lo, chunk.message_start_time)
+        chunk.message_end_time = max(hi, chunk.message_end_time)
+        self.message_start_time = min(lo, self.message_start_time)
+        self.message_end_time = max(hi, self.message_end_time)
+        ids, first = np.unique(channels, return_index=True)
+        for cid in ids[np.argsort(first)].tolist():  # first-appearance order, as rosbags indexes them
+            sel = channels == cid
+            entries = np.empty(int(sel.sum()), INDEX_ENTRY)
+            entries["log_time"] = stamps[sel]
+            entries["offset"] = offsets[sel]
+            self._index[cid].append(entries)
+            self.channel_stats[cid] += len(entries)
+
+    def close_chunk(self) -> None:
+        """Close the pending chunk: chunk record, one message index per channel, chunk index (as rosbags)."""
+        self._write_singles()
+        if self.compression:  # (not used by the recorder) rosbags' path: compress the whole chunk
+            self._spill()
+        size = self._chunk_size()
+        head = BytesIO()
+        write_uint64(head, self.chunk.message_start_time)
+        write_uint64(head, self.chunk.message_end_time)
+        write_uint64(head, size)
+        write_uint32(head, 0)
+        write_string(head, self.compression)
+        view = self.chunk.bio.getbuffer()
+        if self.compression:
+            body: list[Any] = [self.compressor(bytes(view))]
+        else:
+            body = [view, *(r.data for r in self._records)]
+        compressed_size = sum(len(b) for b in body)
+        write_uint64(head, compressed_size)
+        chunk_start = self.bio.tell()
+        self.bio.write(b"\x06")
+        write_uint64(self.bio, head.tell() + compressed_size)
+        self.bio.write(head.getbuffer())
+        for part in body:
+            self.bio.write(part)
+        body.clear()
+        view.release()
+        chunk_end = self.bio.tell()
+
+        offsets: list[tuple[int, int]] = []
+        for cid, parts in self._index.items():
+            entries = np.concatenate(parts)
+            offsets.append((cid, self.bio.tell()))
+            rec = BytesIO()
+            rec.write(int(cid).to_bytes(2, "little"))
+            write_uint32(rec, entries.nbytes)
+            rec.write(entries.tobytes())
+            write_record(self.bio, 0x07, rec)
+
+        rec = BytesIO()
+        write_uint64(rec, self.chunk.message_start_time)
+        write_uint64(rec, self.chunk.message_end_time)
+        write_uint64(rec, chunk_start)
+        write_uint64(rec, chunk_end - chunk_start)
+        write_uint32(rec, len(offsets) * 10)
+        for cid, offset in offsets:
+            rec.write(int(cid).to_bytes(2, "little"))
+            write_uint64(rec, offset)
+        write_uint64(rec, self.bio.tell() - chunk_end)
+        write_string(rec, self.compression)
+        write_uint64(rec, compressed_size)
+        write_uint64(rec, size)
+        self.chunks.append(rec)
+        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        self._index = defaultdict(list)
+        self._records, self._records_size = [], 0
+
+    def pending(self) -> bool:
+        """Whether anything (messages, or the first chunk's schemas and channels) is not yet in the file."""
+        return bool(self._single or self._chunk_size())
+
+    def close(self, version: int, metadata: str) -> None:
+        if self.pending():
+            self.close_chunk()
+        super().close(version, metadata)
+
+
+class BatchWriter(Writer):
+    """rosbags' rosbag2 ``Writer`` with :class:`BatchMcapWriter` as its MCAP storage and :meth:`write_many`."""
+
+    STORAGE_PLUGINS = MappingProxyType(  # type: ignore[misc]
+        {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: BatchMcapWriter})
+
+    def write_many(self, channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
+                   data: bytes | memoryview) -> None:
+        """Write a batch of serialized messages (see :meth:`BatchMcapWriter.write_many`)."""
+        storage = self.storage
+        if storage is None:
+            raise RuntimeError("bag not open")
+        if not len(sizes):
+            return
+        if isinstance(storage, BatchMcapWriter):
+            storage.write_many(channels, stamps, sizes, data)
+        else:  # sqlite3: one row per message
+            by_id = {c.id: c for c in self.connections}
+            ends = np.cumsum(sizes.astype(np.int64)).tolist()
+            starts = [0, *ends[:-1]]
+            for cid, ts, a, b in zip(channels.tolist(), stamps.tolist(), starts, ends, strict=True):
+                storage.write(by_id[cid], ts, data[a:b])
+        for cid, count in zip(*np.unique(channels, return_counts=True), strict=True):
+            self.counts[int(cid)] += int(count)
+        self.min_timestamp = min(int(stamps.min()), self.min_timestamp)
+        self.max_timestamp = max(int(stamps.max()), self.max_timestamp)
