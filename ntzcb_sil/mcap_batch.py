@@ -48,7 +48,7 @@ class BatchMcapWriter(McapWriter):
 
     def __init__(self, path: Path, compression: Any) -> None:
         super().__init__(path, compression)
-        self._index: dict[int, list[np.ndarray]] = defaultdict(list)
+        self._index_parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # channels, stamps, offsets
         self._single: list[tuple[int, int, bytes]] = []  # single writes, laid out with the next batch
         # Message records of the open chunk, after what rosbags put in ``chunk.bio`` (schemas, channels):
         # kept as arrays and written to the file as they are when the chunk closes (no BytesIO copies).
@@ -93,11 +93,19 @@ class BatchMcapWriter(McapWriter):
 
     def _write_many(self, channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
                     data: bytes | memoryview) -> None:
-        if not len(sizes):
+        if len(sizes):
+            records, offsets = message_records(channels, stamps, sizes, data)
+            self.append_records(records, channels, stamps, offsets)
+
+    def append_records(self, records: np.ndarray, channels: np.ndarray, stamps: np.ndarray,
+                       offsets: np.ndarray) -> None:
+        """Append laid-out message records (:mod:`.mcap_kernel`; ``offsets`` relative to ``records``)."""
+        if not len(channels):
             return
-        records, offsets = message_records(channels, stamps, sizes, data)
+        self._write_singles()
         chunk = self.chunk
-        offsets += self._chunk_size()
+        self._index_parts.append((np.asarray(channels, np.int64), np.asarray(stamps, np.int64),
+                                  offsets + self._chunk_size()))
         self._records.append(records)
         self._records_size += len(records)
         lo, hi = int(stamps.min()), int(stamps.max())
@@ -105,14 +113,27 @@ class BatchMcapWriter(McapWriter):
         chunk.message_end_time = max(hi, chunk.message_end_time)
         self.message_start_time = min(lo, self.message_start_time)
         self.message_end_time = max(hi, self.message_end_time)
-        ids, first = np.unique(channels, return_index=True)
-        for cid in ids[np.argsort(first)].tolist():  # first-appearance order, as rosbags indexes them
-            sel = channels == cid
-            entries = np.empty(int(sel.sum()), INDEX_ENTRY)
-            entries["log_time"] = stamps[sel]
-            entries["offset"] = offsets[sel]
-            self._index[cid].append(entries)
-            self.channel_stats[cid] += len(entries)
+
+    def _message_indexes(self) -> list[tuple[int, np.ndarray]]:
+        """Per channel, in order of first appearance (as rosbags), its (log time, offset) entries."""
+        if not self._index_parts:
+            return []
+        ch = np.concatenate([p[0] for p in self._index_parts])
+        ts = np.concatenate([p[1] for p in self._index_parts])
+        off = np.concatenate([p[2] for p in self._index_parts])
+        ids, first, counts = np.unique(ch, return_index=True, return_counts=True)
+        by_channel = np.argsort(ch, kind="stable")
+        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        out = []
+        for j in np.argsort(first).tolist():
+            sel = by_channel[starts[j]:starts[j] + counts[j]]
+            entries = np.empty(len(sel), INDEX_ENTRY)
+            entries["log_time"] = ts[sel]
+            entries["offset"] = off[sel]
+            cid = int(ids[j])
+            self.channel_stats[cid] += len(sel)
+            out.append((cid, entries))
+        return out
 
     def close_chunk(self) -> None:
         """Close the pending chunk: chunk record, one message index per channel, chunk index (as rosbags)."""
@@ -144,8 +165,7 @@ class BatchMcapWriter(McapWriter):
         chunk_end = self.bio.tell()
 
         offsets: list[tuple[int, int]] = []
-        for cid, parts in self._index.items():
-            entries = np.concatenate(parts)
+        for cid, entries in self._message_indexes():
             offsets.append((cid, self.bio.tell()))
             rec = BytesIO()
             rec.write(int(cid).to_bytes(2, "little"))
@@ -168,7 +188,7 @@ class BatchMcapWriter(McapWriter):
         write_uint64(rec, size)
         self.chunks.append(rec)
         self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
-        self._index = defaultdict(list)
+        self._index_parts = []
         self._records, self._records_size = [], 0
 
     def pending(self) -> bool:
@@ -187,6 +207,23 @@ class BatchWriter(Writer):
     STORAGE_PLUGINS = MappingProxyType(  # type: ignore[misc]
         {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: BatchMcapWriter})
 
+    def append_records(self, records: np.ndarray, channels: np.ndarray, stamps: np.ndarray,
+                       offsets: np.ndarray) -> None:
+        """Write laid-out MCAP message records (MCAP storage only; :func:`.mcap_kernel.record_batch`)."""
+        storage = self.storage
+        if not isinstance(storage, BatchMcapWriter):
+            raise TypeError("append_records needs the MCAP storage")
+        if not len(channels):
+            return
+        storage.append_records(records, channels, stamps, offsets)
+        self._count(channels, stamps)
+
+    def _count(self, channels: np.ndarray, stamps: np.ndarray) -> None:
+        for cid, count in zip(*np.unique(channels, return_counts=True), strict=True):
+            self.counts[int(cid)] += int(count)
+        self.min_timestamp = min(int(stamps.min()), self.min_timestamp)
+        self.max_timestamp = max(int(stamps.max()), self.max_timestamp)
+
     def write_many(self, channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
                    data: bytes | memoryview) -> None:
         """Write a batch of serialized messages (see :meth:`BatchMcapWriter.write_many`)."""
@@ -203,7 +240,4 @@ class BatchWriter(Writer):
             starts = [0, *ends[:-1]]
             for cid, ts, a, b in zip(channels.tolist(), stamps.tolist(), starts, ends, strict=True):
                 storage.write(by_id[cid], ts, data[a:b])
-        for cid, count in zip(*np.unique(channels, return_counts=True), strict=True):
-            self.counts[int(cid)] += int(count)
-        self.min_timestamp = min(int(stamps.min()), self.min_timestamp)
-        self.max_timestamp = max(int(stamps.max()), self.max_timestamp)
+        self._count(channels, stamps)

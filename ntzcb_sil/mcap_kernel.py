@@ -1,8 +1,9 @@
-"""Compiled (numba) byte work of the recorder: MCAP message records, and stamps/sequence numbers of CDR messages.
+"""Compiled (numba) byte work of the recorder: MCAP message records, stamps and sequence numbers of CDR messages.
 
-A tap batch holds a few hundred to a few thousand messages; laying out their records with numpy array
-operations costs ~0.14 us per message plus ~30 numpy calls per batch, one loop in numba ~0.02 us per message.
-``python -m ntzcb_sil.mcap_kernel --warm-up`` (run by ``make setup``) compiles both into numba's cache.
+A tap batch holds a thousand samples (~2,100 messages). Laying out their records, reading their stamps and
+tracking their sequence numbers with numpy array operations took ~60 numpy calls per batch and ~0.2 us per
+message; :func:`record_batch` does all of it in one compiled pass (~0.03 us per message).
+``python -m ntzcb_sil.mcap_kernel --warm-up`` (run by ``make setup``) compiles the kernels into numba's cache.
 """
 
 from __future__ import annotations
@@ -58,29 +59,85 @@ def layout_records(channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
     return out, offsets
 
 
+# Columns of the sequence-tracking state passed to :func:`record_batch` (one row per tracked topic), the
+# fields of record_stats.SeqTrack.
+FIRST, LAST, GAPS, MISSING, OUT_OF_ORDER = range(5)
+
+
 @njit(cache=True, nogil=True)
-def peek_many(sizes: np.ndarray, data: np.ndarray, want_seq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Header stamp [ns] of each CDR message in ``data`` (-1: too short to hold one) and, where
-    ``want_seq[i]``, the ``uint64 seq`` after the header (-1: too short; see cdr_peek.header_seq)."""
+def record_batch(topic_of: np.ndarray, sizes: np.ndarray, data: np.ndarray, channel_of_topic: np.ndarray,
+                 track_of_topic: np.ndarray, tracks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                                          np.ndarray, np.ndarray, int]:
+    """Everything the recorder does with one tap batch, in one pass.
+
+    ``topic_of[i]``/``sizes[i]``: topic index and byte length of message ``i`` of ``data`` (concatenated
+    CDR). ``channel_of_topic[t]``: MCAP channel of topic ``t`` (0: not recorded). ``track_of_topic[t]``: row
+    of ``tracks`` whose sequence numbers topic ``t`` carries (-1: none); ``tracks`` (rows of FIRST, LAST,
+    GAPS, MISSING, OUT_OF_ORDER, as record_stats.SeqTrack.add) is updated in place.
+
+    Returns the MCAP message records (log time = the header stamp), per kept message its channel, log time
+    and record offset, per topic the count of messages kept, and the number of malformed messages (too
+    short for a stamp: left out; or for a sequence number: kept, not tracked)."""
     n = len(sizes)
-    stamps = np.full(n, -1, np.int64)
-    seqs = np.full(n, -1, np.int64)
+    total = HEAD * n
+    for i in range(n):
+        total += sizes[i]
+    out = np.empty(total, np.uint8)
+    channels = np.empty(n, np.int64)
+    stamps = np.empty(n, np.int64)
+    offsets = np.empty(n, np.int64)
+    counts = np.zeros(len(channel_of_topic), np.int64)
+    kept = 0
+    malformed = 0
     src = 0
+    dst = 0
     for i in range(n):
         size = sizes[i]
-        if size >= 12:
+        t = topic_of[i]
+        ch = channel_of_topic[t]
+        if size < 12:
+            malformed += 1
+        elif ch > 0:
             sec = _get(data, src + 4, 4)
             if sec >= 2**31:
                 sec -= 2**32
-            stamps[i] = sec * 1_000_000_000 + _get(data, src + 8, 4)
-            if want_seq[i] and size >= 16:
-                rel = 12 + _get(data, src + 12, 4)
-                align = 8 if data[src + 1] <= 1 else 4
-                rel = (rel + align - 1) // align * align
-                if 4 + rel + 8 <= size:
-                    seqs[i] = _get(data, src + 4 + rel, 8)
+            stamp = sec * 1_000_000_000 + _get(data, src + 8, 4)
+            row = track_of_topic[t]
+            if row >= 0:
+                seq = -1
+                if size >= 16:
+                    rel = 12 + _get(data, src + 12, 4)
+                    align = 8 if data[src + 1] <= 1 else 4
+                    rel = (rel + align - 1) // align * align
+                    if 4 + rel + 8 <= size:
+                        seq = _get(data, src + 4 + rel, 8)
+                if seq < 0:
+                    malformed += 1
+                elif tracks[row, FIRST] < 0:
+                    tracks[row, FIRST] = seq
+                    tracks[row, LAST] = seq
+                elif seq <= tracks[row, LAST]:
+                    tracks[row, OUT_OF_ORDER] += 1
+                else:
+                    if seq != tracks[row, LAST] + 1:
+                        tracks[row, GAPS] += 1
+                        tracks[row, MISSING] += seq - tracks[row, LAST] - 1
+                    tracks[row, LAST] = seq
+            channels[kept] = ch
+            stamps[kept] = stamp
+            offsets[kept] = dst
+            counts[t] += 1
+            out[dst] = 0x05
+            _put(out, dst + 1, size + HEAD - 9, 8)
+            _put(out, dst + 9, ch, 2)
+            _put(out, dst + 11, 0, 4)
+            _put(out, dst + 15, stamp, 8)
+            _put(out, dst + 23, stamp, 8)
+            out[dst + HEAD:dst + HEAD + size] = data[src:src + size]
+            dst += HEAD + size
+            kept += 1
         src += size
-    return stamps, seqs
+    return out[:dst], channels[:kept], stamps[:kept], offsets[:kept], counts, malformed
 
 
 def warm_up() -> float:
@@ -89,7 +146,8 @@ def warm_up() -> float:
     sizes = np.array([24], np.int64)
     data = np.frombuffer(bytes(24), np.uint8)  # read-only, as the recorder passes its batches
     layout_records(np.zeros(1, np.int64), np.zeros(1, np.int64), sizes, data)
-    peek_many(sizes, data, np.ones(1, np.bool_))
+    record_batch(np.frombuffer(bytes(1), np.uint8), sizes, data, np.ones(1, np.int64), np.zeros(1, np.int64),
+                 np.full((1, 5), -1, np.int64))
     return time.monotonic() - t0
 
 

@@ -55,7 +55,7 @@ from ntzcb_sim_node.tap import Batch, decode_batch
 from .bagformat import CHUNK_BYTES, CONFIG_TYPE, FLUSH_PERIOD, JSON_KEYS, TOPIC_CONFIG
 from .cdr_peek import cdr_string, header_seq, stamp_ns
 from .mcap_batch import BatchWriter
-from .mcap_kernel import peek_many
+from .mcap_kernel import record_batch
 from .mcap_kernel import warm_up as kernels_warm_up
 from .record_stats import RecordStats
 
@@ -112,6 +112,7 @@ class BagRecorder:
             conn.commit()
             conn.execute("PRAGMA synchronous=OFF")
         self.stats = RecordStats()
+        self._topic_tables: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
         self.timeline: list[dict[str, Any]] = []
         self.problems: list[str] = []
         self.config_json = ""
@@ -132,42 +133,39 @@ class BagRecorder:
             self.flush()
 
     def write_batch(self, batch: Batch) -> None:
-        """Write the messages of one tap batch, each under its topic, and account for them."""
+        """Write the messages of one tap batch, each under its topic, and account for them (one compiled pass:
+        :func:`.mcap_kernel.record_batch`)."""
         if self.closed:
             return
-        self.stats.tap.add_many(np.array([batch.seq]))
+        self.stats.tap.add(batch.seq)
         sizes = np.frombuffer(batch.sizes, np.uint32).astype(np.int64)
         if not len(sizes):
             return
-        topic_of = np.frombuffer(batch.index, np.uint8)
-        data = np.frombuffer(batch.data, np.uint8)
-        sequenced = np.array([t in (TOPIC_SENSORS, TOPIC_COMMAND) for t in batch.topics])
-        stamps, seqs = peek_many(sizes, data, sequenced[topic_of])
-        conn_id = np.array([self.conns[t].id if t in self.conns else 0 for t in batch.topics], np.int64)
-        channels = conn_id[topic_of]
-        keep = (stamps >= 0) & (channels > 0)
-        self.stats.malformed += int(np.count_nonzero(stamps < 0))
-        payload: bytes | memoryview = batch.data
-        if not keep.all():  # too short for a stamp, or a topic we do not record: left out
-            ends = np.cumsum(sizes)
-            payload = b"".join(batch.data[e - n:e] for e, n in zip(ends[keep].tolist(), sizes[keep].tolist(),
-                                                                  strict=True))
-            topic_of, sizes, stamps, seqs, channels = (topic_of[keep], sizes[keep], stamps[keep], seqs[keep],
-                                                       channels[keep])
-        if not len(sizes):
-            return
-        messages = self.stats.messages
-        counts = np.bincount(topic_of, minlength=len(batch.topics)).tolist()
-        for topic, count in zip(batch.topics, counts, strict=True):
+        lookup = self._topic_tables.get(batch.topics)
+        if lookup is None:
+            lookup = self._topic_tables[batch.topics] = (
+                np.array([self.conns[t].id if t in self.conns else 0 for t in batch.topics], np.int64),
+                np.array([{TOPIC_SENSORS: 0, TOPIC_COMMAND: 1}.get(t, -1) for t in batch.topics], np.int64))
+        stats = self.stats
+        tracked = (stats.sensors, stats.commands)
+        tracks = np.array([(t.first, t.last, t.gaps, t.missing, t.out_of_order) for t in tracked], np.int64)
+        records, channels, stamps, offsets, counts, malformed = record_batch(
+            np.frombuffer(batch.index, np.uint8), sizes, np.frombuffer(batch.data, np.uint8), *lookup, tracks)
+        for track, row in zip(tracked, tracks.tolist(), strict=True):
+            track.first, track.last, track.gaps, track.missing, track.out_of_order = row
+        stats.malformed += malformed
+        messages = stats.messages
+        for topic, count in zip(batch.topics, counts.tolist(), strict=True):
             if count:
                 messages[topic] = messages.get(topic, 0) + count
-                track = {TOPIC_SENSORS: self.stats.sensors, TOPIC_COMMAND: self.stats.commands}.get(topic)
-                if track is not None:
-                    mine = seqs[topic_of == batch.topics.index(topic)]
-                    self.stats.malformed += int(np.count_nonzero(mine < 0))
-                    track.add_many(mine[mine >= 0])
-        self.writer.write_many(channels, stamps, sizes, payload)
-        self._pending += len(payload) + _RECORD_OVERHEAD * len(sizes)
+        if self.storage == "mcap":
+            self.writer.append_records(records, channels, stamps, offsets)
+        else:
+            by_id = {c.id: c for c in self.conns.values()}
+            for cid, ts, at in zip(channels.tolist(), stamps.tolist(), offsets.tolist(), strict=True):
+                length = int.from_bytes(records[at + 1:at + 9].tobytes(), "little") + 9
+                self.writer.write(by_id[cid], ts, records[at + _RECORD_OVERHEAD:at + length].tobytes())
+        self._pending += len(records)
         if self._pending >= self.chunk_bytes:
             self.flush()
 

@@ -10,8 +10,8 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from ntzcb_sil.cdr_peek import header_seq, stamp_ns
-from ntzcb_sil.mcap_batch import BatchWriter
-from ntzcb_sil.mcap_kernel import peek_many
+from ntzcb_sil.mcap_batch import BatchWriter, message_records
+from ntzcb_sil.mcap_kernel import record_batch
 from ntzcb_sil.record_stats import SeqTrack
 from ntzcb_sim_node import wire
 
@@ -55,25 +55,41 @@ def test_batch_writer_writes_rosbags_bytes(tmp_path: Path, batched: bool) -> Non
     assert {(f"/t{c}", t, d) for c, t, d in msgs} == set(got)
 
 
-def test_peek_many_agrees_with_cdr_peek() -> None:
-    raws = [wire.encode_sensor(k * 50_000 + 3, 10 * k, 1e-6, 2e-6, 3e-6, 4e-6) for k in range(20)]
-    raws += [wire.encode_command(-7 * 10**9 + k, 2**40 + k, 0.1, 0.2, 0.3, 0.4, True) for k in range(20)]
-    # a header with a frame_id (seq moves), little-endian XCDR2 (4-byte alignment of the seq), a clock, a stub
-    framed = (b"\x00\x01\x00\x00" + (5).to_bytes(4, "little", signed=True) + (6).to_bytes(4, "little")
-              + (4).to_bytes(4, "little") + b"abc\0" + (77).to_bytes(8, "little"))
+def test_record_batch_agrees_with_cdr_peek_and_seq_track() -> None:
+    """The compiled pass reads the stamps and seqs cdr_peek reads, tracks them as SeqTrack, lays out the
+    records the numpy-free reference (rosbags' writer, test above) writes, and leaves out what it must."""
+    sensors = [wire.encode_sensor(k * 50_000 + 3, k + (k > 10) + (k > 15), 1e-6, 2e-6, 3e-6, 4e-6) for k in range(20)]
+    commands = [wire.encode_command(-7 * 10**9 + k, 2**40 + k % 7, 0.1, 0.2, 0.3, 0.4, True) for k in range(20)]
+    # a header with a frame_id (the seq moves), XCDR2 (4-byte alignment of the seq), a clock, two stubs
+    framed = (b"\x00\x01\x00\x00" + (5).to_bytes(4, "little") + (6).to_bytes(4, "little")
+              + (4).to_bytes(4, "little") + b"abc\0" + (2**40 + 9).to_bytes(8, "little"))
     xcdr2 = (b"\x00\x07\x00\x00" + (5).to_bytes(4, "little") + (6).to_bytes(4, "little")
-             + (2).to_bytes(4, "little") + b"a\0\0\0" + (78).to_bytes(8, "little"))
-    raws += [framed, xcdr2, wire.encode_clock(123_456_789_012), b"\x00\x01\x00\x00\x01"]
-    want_seq = np.array([True] * 42 + [False, False])
-    sizes = np.array([len(r) for r in raws], np.int64)
-    stamps, seqs = peek_many(sizes, np.frombuffer(b"".join(raws), np.uint8), want_seq)
-    for i, raw in enumerate(raws):
-        if len(raw) < 12:
-            assert stamps[i] == -1
-            continue
-        assert stamps[i] == stamp_ns(raw)
-        assert seqs[i] == (header_seq(raw) if want_seq[i] else -1)
-    assert seqs[40] == 77 and seqs[41] == 78
+             + (2).to_bytes(4, "little") + b"a\0\0\0" + (2**40 + 10).to_bytes(8, "little"))
+    msgs = ([(0, m) for m in sensors] + [(1, m) for m in commands] + [(1, framed), (1, xcdr2)]
+            + [(3, wire.encode_clock(123_456_789_012)), (0, b"\x00\x01\x00\x00\x01"), (1, b"\x00" * 14),
+               (2, b"\x00" * 40)])
+    topic_of = np.frombuffer(bytes(t for t, _m in msgs), np.uint8)
+    sizes = np.array([len(m) for _t, m in msgs], np.int64)
+    data = np.frombuffer(b"".join(m for _t, m in msgs), np.uint8)
+    channel_of_topic = np.array([1, 2, 0, 4], np.int64)  # topic 2 is not recorded
+    tracks = np.full((2, 5), -1, np.int64)
+    tracks[:, 2:] = 0
+    records, channels, stamps, offsets, counts, malformed = record_batch(
+        topic_of, sizes, data, channel_of_topic, np.array([0, 1, -1, -1], np.int64), tracks)
+    kept = [(t, m) for t, m in msgs if len(m) >= 12 and t != 2]
+    assert channels.tolist() == [int(channel_of_topic[t]) for t, _m in kept]
+    assert stamps.tolist() == [stamp_ns(m) for _t, m in kept]
+    assert counts.tolist() == [20, 23, 0, 1] and malformed == 2  # the 5-byte stub, and no seq in the 14-byte one
+    ref, ref_offsets = message_records(channels, stamps, np.array([len(m) for _t, m in kept]),
+                                       b"".join(m for _t, m in kept))
+    assert records.tobytes() == ref.tobytes() and offsets.tolist() == ref_offsets.tolist()
+    for row, topic in ((0, 0), (1, 1)):
+        want = SeqTrack()
+        for t, m in kept:
+            if t == topic and len(m) >= 24:
+                want.add(header_seq(m))
+        assert tracks[row].tolist() == [want.first, want.last, want.gaps, want.missing, want.out_of_order]
+    assert tracks[0].tolist() == [0, 21, 2, 2, 0] and tracks[1, 4] == 13  # sensor gaps; commands repeat
 
 
 def test_seq_track_add_many_is_add_in_order() -> None:

@@ -72,7 +72,7 @@
       start_timeout: 30.0
       state_decimation: 20
       substeps: 0
-      tap_batch: 1000
+      tap_batch: 2000
       time_mode: lockstep
       wait_for_injector: true
       wait_for_recorder: false

@@ -66,7 +66,7 @@ class SimParams:
     min_subscribers: int = 1  # lockstep: sensor subscribers (controller, recorder, ...) to wait for at start
     spin_down_after_failure: bool = False  # apply rotor.spin_down_rate after a left-AMB failure
     record_tap: bool = False  # publish the loop messages in batches on /plant/tap for a recorder (tap.py)
-    tap_batch: int = 1000  # samples per /plant/tap batch (also sent at the end of the run, and 10x a second)
+    tap_batch: int = 2000  # samples per /plant/tap batch (also sent at the end of the run, and 10x a second)
 
     def __post_init__(self) -> None:
         one_of("sim.time_mode", self.time_mode, TIME_MODES)
