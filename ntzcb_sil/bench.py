@@ -5,14 +5,15 @@
    bus, and over DDS) and cross-process, and the ratio to the DDS ceiling of (1) (steps per second / round
    trips per second; the intra-process bus bypasses DDS, so its ratio can exceed 1);
 3. plant core alone vs scipy ``solve_ivp`` Radau (``benchmarks/bench_core.py``);
-4. recorder overhead (closed loop in-process with and without a bag);
+4. recorder overhead (closed loop in-process and cross-process, with and without a bag);
 5. free-running mode: period jitter p50/p99/max and overruns at the nominal rate and at a lower rate.
 
 The machines are noisy (a 2-core VM: the same run moves by 10-20 % from one repetition to the next, and
 drifts over a minute), so the figures of (1), (2) and (4) are measured in *rounds*: each round runs every
-variant once, in a shuffled order, and every ratio (loop / ceiling, with / without a bag) is taken inside
-one round. Each figure is the median over ``--reps`` rounds, with min and max; the ratios are medians of
-the per-round ratios. Absolute numbers move with the machine's load; the ratios are what to compare.
+variant, in a shuffled order (the runs with and without a bag alternated, several of each:
+``PAIR_PATTERN``), and every ratio (loop / ceiling, with / without a bag) is taken inside one round.
+Each figure is the median over ``--reps`` rounds, with min and max; the ratios are medians of the
+per-round ratios. Absolute numbers move with the machine's load; the ratios are what to compare.
 """
 
 from __future__ import annotations
@@ -89,25 +90,43 @@ def _core(reps: int) -> dict[str, Any]:
 # The variants of one round: name -> what it measures.
 ROUND = ("pingpong_in_process", "pingpong_cross_process", "loop_in_process", "loop_in_process_bag",
          "loop_in_process_dds", "loop_cross_process", "loop_cross_process_bag")
+# A run with a bag and one without, alternated (A B B A ...) inside a round: the round's figure for each is
+# the median of its runs. The recorder's cost is a few per cent, below the run-to-run noise of one pair.
+PAIR_PATTERN = {"in_process": "ABBAAB", "cross_process": "ABBA"}
 
 
 def _round(rng: random.Random, n_pingpong: int, duration: float) -> dict[str, float]:
-    """Every variant once, in a shuffled order. Cross-process loops run ``duration``, in-process ones
+    """Every variant, in a shuffled order of blocks. Cross-process loops run ``duration``, in-process ones
     4x as long (they are ~8x faster: comparable wall time, so the same exposure to the machine's noise)."""
     from .pingpong import ping_pong
 
-    runs: dict[str, Callable[[], float]] = {
-        "pingpong_in_process": lambda: ping_pong(n_pingpong * 4, True),
-        "pingpong_cross_process": lambda: ping_pong(n_pingpong, False),
-        "loop_in_process": lambda: _loop_steps_per_s(duration * 4, True, False),
-        "loop_in_process_bag": lambda: _loop_steps_per_s(duration * 4, True, True),
-        "loop_in_process_dds": lambda: _loop_steps_per_s(duration * 4, True, False, intra=False),
-        "loop_cross_process": lambda: _loop_steps_per_s(duration, False, False),
-        "loop_cross_process_bag": lambda: _loop_steps_per_s(duration, False, True),
-    }
-    order = list(ROUND)
-    rng.shuffle(order)
-    return {name: runs[name]() for name in order}
+    out: dict[str, float] = {}
+
+    def single(name: str, fn: Callable[[], float]) -> Callable[[], None]:
+        def run() -> None:
+            out[name] = fn()
+        return run
+
+    def pair(where: str) -> Callable[[], None]:
+        inproc = where == "in_process"
+        dur = duration * 4 if inproc else duration
+
+        def run() -> None:
+            got: dict[bool, list[float]] = {False: [], True: []}
+            for letter in PAIR_PATTERN[where]:
+                got[letter == "B"].append(_loop_steps_per_s(dur, inproc, letter == "B"))
+            out[f"loop_{where}"] = statistics.median(got[False])
+            out[f"loop_{where}_bag"] = statistics.median(got[True])
+        return run
+
+    blocks = [single("pingpong_in_process", lambda: ping_pong(n_pingpong * 4, True)),
+              single("pingpong_cross_process", lambda: ping_pong(n_pingpong, False)),
+              single("loop_in_process_dds", lambda: _loop_steps_per_s(duration * 4, True, False, intra=False)),
+              pair("in_process"), pair("cross_process")]
+    rng.shuffle(blocks)
+    for block in blocks:
+        block()
+    return {name: out[name] for name in ROUND}
 
 
 def run_bench(reps: int, n_pingpong: int, duration: float, free_duration: float, seed: int = 1) -> dict[str, Any]:
