@@ -231,7 +231,9 @@ class BagRecorder:
 
 
 class RecorderNode(Node):
-    """Subscribes raw to every recorded topic and hands the bytes to a :class:`BagRecorder`."""
+    """Hands the bytes of every recorded message to a :class:`BagRecorder`: the loop topics from the plant's
+    record tap (``tap=True``; ``/plant/tap`` or the intra-process bus) or their own raw subscriptions,
+    ``/events`` always from its own subscription."""
 
     def __init__(self, recorder: BagRecorder, context: Context | None = None, name: str = "recorder",
                  bus: IntraBus | None = None, tap: bool = False) -> None:

@@ -2,7 +2,8 @@
 
 Publishes ``/sensors/displacement`` (RotorDisplacement, stamped with simulation time), ``/plant/state``
 (every ``sim.state_decimation`` samples), ``/clock`` and plant-side ``/events``; subscribes to
-``/amb/command`` and to the injector's ``/events``.
+``/amb/command`` and to the injector's ``/events``. With ``sim.record_tap`` it also sends every loop
+message it published or received, in batches, on ``/plant/tap`` for the recorder (:mod:`.tap`).
 
 Time modes (``sim.time_mode``):
 
