@@ -32,30 +32,32 @@ def _get(data: np.ndarray, at: int, width: int) -> int:
 
 
 @njit(cache=True, nogil=True)
+def _put_record(out: np.ndarray, dst: int, channel: int, stamp: int, data: np.ndarray, src: int, size: int) -> int:
+    """One message record at ``out[dst:]`` (publish time = log time, sequence 0); returns its end."""
+    out[dst] = 0x05
+    _put(out, dst + 1, size + HEAD - 9, 8)
+    _put(out, dst + 9, channel, 2)
+    _put(out, dst + 11, 0, 4)
+    _put(out, dst + 15, stamp, 8)
+    _put(out, dst + 23, stamp, 8)
+    out[dst + HEAD:dst + HEAD + size] = data[src:src + size]
+    return dst + HEAD + size
+
+
+@njit(cache=True, nogil=True)
 def layout_records(channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
                    data: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """MCAP message records (``op 0x05``, publish time = log time, sequence 0) of messages concatenated in
     ``data`` (``sizes[i]`` bytes each); returns the records and each record's offset in them."""
     n = len(sizes)
-    total = HEAD * n
-    for i in range(n):
-        total += sizes[i]
-    out = np.empty(total, np.uint8)
+    out = np.empty(HEAD * n + sizes.sum(), np.uint8)
     offsets = np.empty(n, np.int64)
     src = 0
     dst = 0
     for i in range(n):
-        size = sizes[i]
         offsets[i] = dst
-        out[dst] = 0x05
-        _put(out, dst + 1, size + HEAD - 9, 8)
-        _put(out, dst + 9, channels[i], 2)
-        _put(out, dst + 11, 0, 4)
-        _put(out, dst + 15, stamps[i], 8)
-        _put(out, dst + 23, stamps[i], 8)
-        out[dst + HEAD:dst + HEAD + size] = data[src:src + size]
-        src += size
-        dst += HEAD + size
+        dst = _put_record(out, dst, channels[i], stamps[i], data, src, sizes[i])
+        src += sizes[i]
     return out, offsets
 
 
@@ -79,10 +81,7 @@ def record_batch(topic_of: np.ndarray, sizes: np.ndarray, data: np.ndarray, chan
     and record offset, per topic the count of messages kept, and the number of malformed messages (too
     short for a stamp: left out; or for a sequence number: kept, not tracked)."""
     n = len(sizes)
-    total = HEAD * n
-    for i in range(n):
-        total += sizes[i]
-    out = np.empty(total, np.uint8)
+    out = np.empty(HEAD * n + sizes.sum(), np.uint8)
     channels = np.empty(n, np.int64)
     stamps = np.empty(n, np.int64)
     offsets = np.empty(n, np.int64)
@@ -127,14 +126,7 @@ def record_batch(topic_of: np.ndarray, sizes: np.ndarray, data: np.ndarray, chan
             stamps[kept] = stamp
             offsets[kept] = dst
             counts[t] += 1
-            out[dst] = 0x05
-            _put(out, dst + 1, size + HEAD - 9, 8)
-            _put(out, dst + 9, ch, 2)
-            _put(out, dst + 11, 0, 4)
-            _put(out, dst + 15, stamp, 8)
-            _put(out, dst + 23, stamp, 8)
-            out[dst + HEAD:dst + HEAD + size] = data[src:src + size]
-            dst += HEAD + size
+            dst = _put_record(out, dst, ch, stamp, data, src, size)
             kept += 1
         src += size
     return out[:dst], channels[:kept], stamps[:kept], offsets[:kept], counts, malformed
