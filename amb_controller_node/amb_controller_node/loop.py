@@ -22,7 +22,7 @@ class ControllerLoop:
         self.rate_hz = params.rate_hz
         self.pid = AmbController(params, offsets, left_active=left_active)
         self._events: list[tuple[int, str, str, float]] = []  # (k_apply, kind, target, duration)
-        self._last_valid = np.zeros(4)
+        self._last_valid = [0.0, 0.0, 0.0, 0.0]  # the held reading of each channel (dropouts)
         self._stall_until = -1  # -2 = for good
         self.stalled_samples = 0
 
@@ -46,12 +46,13 @@ class ControllerLoop:
         if self._stall_until == -2 or k < self._stall_until:
             self.stalled_samples += 1
             return None
-        yy = np.array(y, dtype=float)
+        yy = y.tolist() if isinstance(y, np.ndarray) else [float(v) for v in y]  # plain floats: cheap per sample
+        last = self._last_valid
         for i in range(4):
             if valid[i]:
-                self._last_valid[i] = yy[i]
+                last[i] = yy[i]
             else:
-                yy[i] = self._last_valid[i]
+                yy[i] = last[i]
         return self.pid.update(yy)
 
     def retune(self, params: PidParams) -> None:

@@ -149,7 +149,13 @@ class FaultEngine:
         return [a.spec for a in self._active]
 
     def filter_sensors(self, y: np.ndarray) -> tuple[np.ndarray, list[bool]]:
-        """Apply the sensor faults to a reading; return the reading and per-channel validity."""
+        """Apply the sensor faults to a reading; return the reading and per-channel validity.
+
+        ``y`` is the plant's fresh reading (:meth:`PlantSim.sense` returns a copy); with no fault active it
+        is returned as it is."""
+        if not self._active:
+            self._last_y = y
+            return y, [True, True, True, True]
         out = np.array(y, dtype=float)
         valid = [True, True, True, True]
         for a in self._active:

@@ -9,6 +9,7 @@ the ROS lockstep path (sample k -> command k -> integrate [k, k+1)), so both giv
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -143,7 +144,7 @@ class PlantLoop:
         else:
             try:
                 u = np.asarray(command, dtype=float)
-                ok = u.shape == (4,) and bool(np.all(np.isfinite(u)))
+                ok = u.shape == (4,) and all(map(math.isfinite, u.tolist()))
             except (TypeError, ValueError):
                 ok = False
             if not ok:
