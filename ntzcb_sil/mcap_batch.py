@@ -29,9 +29,7 @@ from rosbags.rosbag2.storage_mcap import (
     write_uint64,
 )
 
-from .mcap_kernel import layout_records
-
-INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
+from .mcap_kernel import group_index, layout_records
 
 
 def message_records(channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
@@ -118,21 +116,18 @@ class BatchMcapWriter(McapWriter):
         """Per channel, in order of first appearance (as rosbags), its (log time, offset) entries."""
         if not self._index_parts:
             return []
-        ch = np.concatenate([p[0] for p in self._index_parts])
-        ts = np.concatenate([p[1] for p in self._index_parts])
-        off = np.concatenate([p[2] for p in self._index_parts])
-        ids, first, counts = np.unique(ch, return_index=True, return_counts=True)
-        by_channel = np.argsort(ch, kind="stable")
-        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        parts = self._index_parts
+        if len(parts) == 1:
+            ch, ts, off = parts[0]
+        else:
+            ch, ts, off = (np.concatenate([p[i] for p in parts]) for i in range(3))
+        ids, counts, entries = group_index(ch, ts, off)
         out = []
-        for j in np.argsort(first).tolist():
-            sel = by_channel[starts[j]:starts[j] + counts[j]]
-            entries = np.empty(len(sel), INDEX_ENTRY)
-            entries["log_time"] = ts[sel]
-            entries["offset"] = off[sel]
-            cid = int(ids[j])
-            self.channel_stats[cid] += len(sel)
-            out.append((cid, entries))
+        start = 0
+        for cid, count in zip(ids.tolist(), counts.tolist(), strict=True):
+            self.channel_stats[cid] += count
+            out.append((cid, entries[start:start + count]))
+            start += count
         return out
 
     def close_chunk(self) -> None:
@@ -208,19 +203,22 @@ class BatchWriter(Writer):
         {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: BatchMcapWriter})
 
     def append_records(self, records: np.ndarray, channels: np.ndarray, stamps: np.ndarray,
-                       offsets: np.ndarray) -> None:
-        """Write laid-out MCAP message records (MCAP storage only; :func:`.mcap_kernel.record_batch`)."""
+                       offsets: np.ndarray, counts: dict[int, int] | None = None) -> None:
+        """Write laid-out MCAP message records (MCAP storage only; :func:`.mcap_kernel.record_batch`);
+        ``counts``: messages per channel id, if the caller has them."""
         storage = self.storage
         if not isinstance(storage, BatchMcapWriter):
             raise TypeError("append_records needs the MCAP storage")
         if not len(channels):
             return
         storage.append_records(records, channels, stamps, offsets)
-        self._count(channels, stamps)
+        self._count(channels, stamps, counts)
 
-    def _count(self, channels: np.ndarray, stamps: np.ndarray) -> None:
-        for cid, count in zip(*np.unique(channels, return_counts=True), strict=True):
-            self.counts[int(cid)] += int(count)
+    def _count(self, channels: np.ndarray, stamps: np.ndarray, counts: dict[int, int] | None = None) -> None:
+        if counts is None:
+            counts = {int(c): int(n) for c, n in zip(*np.unique(channels, return_counts=True), strict=True)}
+        for cid, count in counts.items():
+            self.counts[cid] += count
         self.min_timestamp = min(int(stamps.min()), self.min_timestamp)
         self.max_timestamp = max(int(stamps.max()), self.max_timestamp)
 

@@ -132,6 +132,38 @@ def record_batch(topic_of: np.ndarray, sizes: np.ndarray, data: np.ndarray, chan
     return out[:dst], channels[:kept], stamps[:kept], offsets[:kept], counts, malformed
 
 
+@njit(cache=True, nogil=True)
+def group_index(channels: np.ndarray, stamps: np.ndarray,
+                offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The message indexes of a chunk: the channel ids in order of first appearance, each one's entry count,
+    and the (log time, offset) entries grouped by channel in that order, each group in write order."""
+    n = len(channels)
+    ids = np.empty(n, np.int64)
+    slot = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        j = 0
+        while j < m and ids[j] != channels[i]:
+            j += 1
+        if j == m:
+            ids[m] = channels[i]
+            m += 1
+        slot[i] = j
+    counts = np.zeros(m, np.int64)
+    for i in range(n):
+        counts[slot[i]] += 1
+    fill = np.zeros(m, np.int64)
+    for j in range(1, m):
+        fill[j] = fill[j - 1] + counts[j - 1]
+    entries = np.empty((n, 2), np.uint64)
+    for i in range(n):
+        at = fill[slot[i]]
+        entries[at, 0] = stamps[i]
+        entries[at, 1] = offsets[i]
+        fill[slot[i]] = at + 1
+    return ids[:m].copy(), counts, entries
+
+
 def warm_up() -> float:
     """Compile (or load from numba's cache) both kernels; returns the seconds it took."""
     t0 = time.monotonic()
@@ -140,6 +172,8 @@ def warm_up() -> float:
     layout_records(np.zeros(1, np.int64), np.zeros(1, np.int64), sizes, data)
     record_batch(np.frombuffer(bytes(1), np.uint8), sizes, data, np.ones(1, np.int64), np.zeros(1, np.int64),
                  np.full((1, 5), -1, np.int64))
+    one = np.ones(1, np.int64)
+    group_index(one, one, one)
     return time.monotonic() - t0
 
 

@@ -155,11 +155,13 @@ class BagRecorder:
             track.first, track.last, track.gaps, track.missing, track.out_of_order = row
         stats.malformed += malformed
         messages = stats.messages
-        for topic, count in zip(batch.topics, counts.tolist(), strict=True):
+        per_channel: dict[int, int] = {}
+        for topic, count, cid in zip(batch.topics, counts.tolist(), lookup[0].tolist(), strict=True):
             if count:
                 messages[topic] = messages.get(topic, 0) + count
+                per_channel[cid] = per_channel.get(cid, 0) + count
         if self.storage == "mcap":
-            self.writer.append_records(records, channels, stamps, offsets)
+            self.writer.append_records(records, channels, stamps, offsets, per_channel)
         else:
             by_id = {c.id: c for c in self.conns.values()}
             for cid, ts, at in zip(channels.tolist(), stamps.tolist(), offsets.tolist(), strict=True):
