@@ -1,10 +1,11 @@
-"""Batched MCAP writing: rosbags' MCAP storage with the per-message work done by numpy, a batch at a time.
+"""Batched MCAP writing: rosbags' MCAP storage with the per-message work compiled, a batch at a time.
 
 rosbags' ``McapWriter.write`` builds every message record, and at each chunk's end every message-index
 entry, with a handful of Python calls (~3.7 us per message measured here: more than the loop's own work
 per sample, in-process). :class:`BatchMcapWriter` keeps its file layout and its summary section (schemas,
 channels, chunk indexes, statistics, footer are still written by rosbags) and replaces the two per-message
-parts: :meth:`write_many` lays out the records of a whole batch of messages in one compiled loop, and
+parts: :meth:`write_many` / :meth:`append_records` take the records of a whole batch of messages laid out
+in one compiled loop (:mod:`.mcap_kernel`), kept as arrays and written to the file as they are, and
 :meth:`close_chunk` writes each channel's message index as one array. The bytes of a record are those of
 rosbags (``op 0x05``, length, channel id, sequence 0, log time, publish time = log time, data), so any MCAP
 reader, rosbags' included, reads the result (``tests/test_mcap_batch.py``).
