@@ -104,3 +104,29 @@ def test_seq_track_add_many_is_add_in_order() -> None:
         many.add_many(seqs[:cut])
         many.add_many(seqs[cut:])
         assert many == one
+
+
+def test_a_tap_batch_with_bad_messages_is_written_without_them(tmp_path: Path) -> None:
+    """Messages too short for a stamp, and topics the bag does not record, are left out and counted; the
+    rest is in the bag with its own bytes, and the accounting still sees every good sample."""
+    from ntzcb_sil.recorder import BagRecorder
+    from ntzcb_sim_node.tap import decode_batch, encode_batch
+
+    topics = ("/sensors/displacement", "/amb/command", "/not/recorded")
+    msgs = [(0, wire.encode_sensor(k * 50_000, k, 1e-6, 0, 0, 0)) for k in range(3)]
+    msgs += [(0, b"\x00\x01\x00\x00\x05"), (2, b"\x00\x01\x00\x00" + bytes(20)),
+             (1, wire.encode_command(0, 0, 0.5, 0, 0, 0, True))]
+    rec = BagRecorder(tmp_path / "bag")
+    rec.write_batch(decode_batch(encode_batch(0, 0, topics, bytes(t for t, _m in msgs), [m for _t, m in msgs])))
+    rec.write_batch(decode_batch(encode_batch(0, 2, topics, b"\x00", [wire.encode_sensor(150_000, 3, 0, 0, 0, 0)])))
+    assert rec.stats.malformed == 1 and rec.stats.tap.missing == 1  # batch 1 never arrived
+    assert rec.stats.messages == {"/sensors/displacement": 4, "/amb/command": 1}
+    assert rec.stats.sensors.last == 3 and not rec.stats.sensors.missing
+    problems = rec.close({"steps": 4, "commands": 1}, {"sim.state_decimation": 20, "sim.clock_decimation": 20})
+    assert any("/plant/tap: 1 batch(es) missing" in p for p in problems)
+    assert any("1 malformed message" in p for p in problems)
+    with Reader(tmp_path / "bag") as r:
+        got = [(c.topic, bytes(d)) for c, _t, d in r.messages()]
+    want = [(topics[t], m) for t, m in msgs if t != 2 and len(m) >= 12] + [
+        ("/sensors/displacement", wire.encode_sensor(150_000, 3, 0, 0, 0, 0))]
+    assert sorted(got) == sorted(want)
