@@ -25,6 +25,13 @@ COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red")
 DPI = 110
 
 
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
 def _krpm(res: dict[str, Any]) -> np.ndarray:
     return np.asarray(res["settings"]["speeds_rpm"]) / 1000.0
 
@@ -59,11 +66,7 @@ def plot_fig3(res: dict[str, Any], name: str, out: Path) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7.5, loc="upper right")
     fig.suptitle(f"{c['title']}: SIL (paper_ntzcb, from rest, 0.5 s per point)", fontsize=11)
-    fig.tight_layout()
-    path = out / f"{name}.png"
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return _save(fig, out / f"{name}.png")
 
 
 def plot_fig4(res: dict[str, Any], tr: dict[str, Any], out: Path) -> Path:
@@ -104,11 +107,7 @@ def plot_fig4(res: dict[str, Any], tr: dict[str, Any], out: Path) -> Path:
     ax.set_ylabel("Vibration displacement x/µm")
     ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out / "fig4.png"
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "fig4.png")
 
 
 def plot_window(res: dict[str, Any], out: Path) -> Path:
@@ -125,11 +124,7 @@ def plot_window(res: dict[str, Any], out: Path) -> Path:
     ax.set_title("mp = 0.175 kg, ks = 1e3 N/m: raw pk-pk depends on the window", fontsize=10)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / "fig_window.png"
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "fig_window.png")
 
 
 def plot_sensitivity(res: dict[str, Any], out: Path) -> Path:
@@ -156,11 +151,7 @@ def plot_sensitivity(res: dict[str, Any], out: Path) -> Path:
         ax.set_xticks(x)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7.5)
-    fig.tight_layout()
-    path = out / "fig_sensitivity.png"
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return _save(fig, out / "fig_sensitivity.png")
 
 
 def plot_all(res: dict[str, Any], tr: dict[str, Any], out: Path) -> list[Path]:
