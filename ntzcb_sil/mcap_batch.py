@@ -4,7 +4,7 @@ rosbags' ``McapWriter.write`` builds every message record, and at each chunk's e
 entry, with a handful of Python calls (~3.7 us per message measured here: more than the loop's own work
 per sample, in-process). :class:`BatchMcapWriter` keeps its file layout and its summary section (schemas,
 channels, chunk indexes, statistics, footer are still written by rosbags) and replaces the two per-message
-parts: :meth:`write_many` / :meth:`append_records` take the records of a whole batch of messages laid out
+parts: :meth:`append_records` takes the records of a whole batch of messages laid out
 in one compiled loop (:mod:`.mcap_kernel`), kept as arrays and written to the file as they are, and
 :meth:`close_chunk` writes each channel's message index as one array. The bytes of a record are those of
 rosbags (``op 0x05``, length, channel id, sequence 0, log time, publish time = log time, data), so any MCAP
@@ -80,20 +80,10 @@ class BatchMcapWriter(McapWriter):
     def _write_singles(self) -> None:
         single, self._single = self._single, []
         if single:
-            self._write_many(np.array([c for c, _t, _d in single], np.uint16),
-                             np.array([t for _c, t, _d in single], np.int64),
-                             np.array([len(d) for _c, _t, d in single], np.int64), b"".join(d for _c, _t, d in single))
-
-    def write_many(self, channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
-                   data: bytes | memoryview) -> None:
-        """Append ``len(sizes)`` messages to the open chunk (``channels``: connection ids; ``stamps``: ns)."""
-        self._write_singles()
-        self._write_many(channels, stamps, sizes, data)
-
-    def _write_many(self, channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
-                    data: bytes | memoryview) -> None:
-        if len(sizes):
-            records, offsets = message_records(channels, stamps, sizes, data)
+            channels = np.array([c for c, _t, _d in single], np.int64)
+            stamps = np.array([t for _c, t, _d in single], np.int64)
+            records, offsets = message_records(channels, stamps, np.array([len(d) for _c, _t, d in single], np.int64),
+                                               b"".join(d for _c, _t, d in single))
             self.append_records(records, channels, stamps, offsets)
 
     def append_records(self, records: np.ndarray, channels: np.ndarray, stamps: np.ndarray,
@@ -198,7 +188,7 @@ class BatchMcapWriter(McapWriter):
 
 
 class BatchWriter(Writer):
-    """rosbags' rosbag2 ``Writer`` with :class:`BatchMcapWriter` as its MCAP storage and :meth:`write_many`."""
+    """rosbags' rosbag2 ``Writer`` with :class:`BatchMcapWriter` as its MCAP storage and :meth:`append_records`."""
 
     STORAGE_PLUGINS = MappingProxyType(  # type: ignore[misc]
         {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: BatchMcapWriter})
@@ -213,30 +203,9 @@ class BatchWriter(Writer):
         if not len(channels):
             return
         storage.append_records(records, channels, stamps, offsets)
-        self._count(channels, stamps, counts)
-
-    def _count(self, channels: np.ndarray, stamps: np.ndarray, counts: dict[int, int] | None = None) -> None:
         if counts is None:
             counts = {int(c): int(n) for c, n in zip(*np.unique(channels, return_counts=True), strict=True)}
         for cid, count in counts.items():
             self.counts[cid] += count
         self.min_timestamp = min(int(stamps.min()), self.min_timestamp)
         self.max_timestamp = max(int(stamps.max()), self.max_timestamp)
-
-    def write_many(self, channels: np.ndarray, stamps: np.ndarray, sizes: np.ndarray,
-                   data: bytes | memoryview) -> None:
-        """Write a batch of serialized messages (see :meth:`BatchMcapWriter.write_many`)."""
-        storage = self.storage
-        if storage is None:
-            raise RuntimeError("bag not open")
-        if not len(sizes):
-            return
-        if isinstance(storage, BatchMcapWriter):
-            storage.write_many(channels, stamps, sizes, data)
-        else:  # sqlite3: one row per message
-            by_id = {c.id: c for c in self.connections}
-            ends = np.cumsum(sizes.astype(np.int64)).tolist()
-            starts = [0, *ends[:-1]]
-            for cid, ts, a, b in zip(channels.tolist(), stamps.tolist(), starts, ends, strict=True):
-                storage.write(by_id[cid], ts, data[a:b])
-        self._count(channels, stamps)

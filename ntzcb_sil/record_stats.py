@@ -16,8 +16,6 @@ import json
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-import numpy as np
-
 from .bagformat import TOPIC_CLOCK, TOPIC_COMMAND, TOPIC_SENSORS, TOPIC_STATE
 
 
@@ -41,25 +39,6 @@ class SeqTrack:
             self.gaps += 1
             self.missing += (seq - self.last) // step - 1
         self.last = seq
-
-    def add_many(self, seqs: np.ndarray, step: int = 1) -> None:
-        """:meth:`add` of each of ``seqs`` in order, with array operations (a tap batch at a time)."""
-        if not len(seqs):
-            return
-        s = seqs.astype(np.int64)
-        if self.first < 0:
-            self.first = self.last = int(s[0])
-            s = s[1:]
-            if not len(s):
-                return
-        before = np.maximum.accumulate(np.concatenate(([self.last], s)))[:-1]  # ``last`` before each one
-        late = s <= before
-        self.out_of_order += int(late.sum())
-        jump = (s - before)[~late]
-        gap = jump != step
-        self.gaps += int(gap.sum())
-        self.missing += int((jump[gap] // step - 1).sum())
-        self.last = max(self.last, int(s.max()))
 
 
 @dataclass

@@ -43,6 +43,7 @@ from ntzcb_sim_node.ros_util import (
     EVENT_QOS,
     LOOP_QOS,
     TAP_QOS,
+    TAP_TOPICS,
     TOPIC_CLOCK,
     TOPIC_COMMAND,
     TOPIC_EVENTS,
@@ -55,6 +56,7 @@ from ntzcb_sim_node.tap import Batch, decode_batch
 from .bagformat import CHUNK_BYTES, CONFIG_TYPE, FLUSH_PERIOD, JSON_KEYS, TOPIC_CONFIG
 from .cdr_peek import cdr_string, header_seq, stamp_ns
 from .mcap_batch import BatchWriter
+from .mcap_kernel import HEAD as RECORD_HEAD  # bytes of an MCAP message record beyond the payload
 from .mcap_kernel import record_batch
 from .mcap_kernel import warm_up as kernels_warm_up
 from .record_stats import RecordStats
@@ -69,8 +71,6 @@ RECORDED = (
     (TOPIC_EVENTS, FailureEvent, "msgs_config/msg/FailureEvent", EVENT_QOS),
     (TOPIC_CLOCK, Clock, "rosgraph_msgs/msg/Clock", LOOP_QOS),
 )
-TAPPED = (TOPIC_SENSORS, TOPIC_COMMAND, TOPIC_STATE, TOPIC_CLOCK)  # what the plant's record tap carries
-_RECORD_OVERHEAD = 31  # bytes of an MCAP message record beyond the payload
 
 
 def msg_dir() -> Path:
@@ -128,7 +128,7 @@ class BagRecorder:
         self.writer.write(self.conns[topic], stamp_ns(raw) if log_time is None else log_time, raw)
         messages = self.stats.messages
         messages[topic] = messages.get(topic, 0) + 1
-        self._pending += len(raw) + _RECORD_OVERHEAD
+        self._pending += len(raw) + RECORD_HEAD
         if self._pending >= self.chunk_bytes:
             self.flush()
 
@@ -164,9 +164,10 @@ class BagRecorder:
             self.writer.append_records(records, channels, stamps, offsets, per_channel)
         else:
             by_id = {c.id: c for c in self.conns.values()}
-            for cid, ts, at in zip(channels.tolist(), stamps.tolist(), offsets.tolist(), strict=True):
-                length = int.from_bytes(records[at + 1:at + 9].tobytes(), "little") + 9
-                self.writer.write(by_id[cid], ts, records[at + _RECORD_OVERHEAD:at + length].tobytes())
+            starts = offsets.tolist()
+            for cid, ts, at, end in zip(channels.tolist(), stamps.tolist(), starts, [*starts[1:], len(records)],
+                                        strict=True):
+                self.writer.write(by_id[cid], ts, records[at + RECORD_HEAD:end].tobytes())
         self._pending += len(records)
         if self._pending >= self.chunk_bytes:
             self.flush()
@@ -245,15 +246,14 @@ class RecorderNode(Node):
         # The loop topics come from the plant's record tap (tap=True: sim.record_tap) or their own topics;
         # composed in-process, from the intra-process bus (ntzcb_sim_node.intra).
         sources = [(topic, msg_type, qos) for topic, msg_type, _name, qos in RECORDED
-                   if not (tap and topic in TAPPED)] + ([(TOPIC_TAP, RecordBatch, TAP_QOS)] if tap else [])
-        self.on_bus = set() if bus is None else ({TOPIC_TAP} if tap else set(TAPPED))
+                   if not (tap and topic in TAP_TOPICS)] + ([(TOPIC_TAP, RecordBatch, TAP_QOS)] if tap else [])
+        self.on_bus = set() if bus is None else ({TOPIC_TAP} if tap else set(TAP_TOPICS))
         for topic in self.on_bus:
             assert bus is not None
             bus.subscribe(topic, self._callback(topic))
         wanted = [source for source in sources if source[0] not in self.on_bus]
         self.subs = {topic: self.create_subscription(msg_type, topic, self._callback(topic), qos, raw=True)
                      for topic, msg_type, qos in wanted}
-        self.tap = tap
         self.ready = False
         self._events_pub = self.create_publisher(FailureEvent, TOPIC_EVENTS, EVENT_QOS)
         self._matched_since: float | None = None

@@ -32,8 +32,10 @@ def _write(path: Path, cls: type[Writer], msgs: list[tuple[int, int, bytes]], ba
         part = msgs[start:start + every]
         if batched:
             assert isinstance(w, BatchWriter)
-            w.write_many(np.array([conns[c].id for c, _t, _d in part]), np.array([t for _c, t, _d in part]),
-                         np.array([len(d) for _c, _t, d in part]), b"".join(d for _c, _t, d in part))
+            channels, stamps = np.array([conns[c].id for c, _t, _d in part]), np.array([t for _c, t, _d in part])
+            records, offsets = message_records(channels, stamps, np.array([len(d) for _c, _t, d in part]),
+                                               b"".join(d for _c, _t, d in part))
+            w.append_records(records, channels, stamps, offsets)
         else:
             for c, t, d in part:
                 w.write(conns[c], t, d)
@@ -92,21 +94,8 @@ def test_record_batch_agrees_with_cdr_peek_and_seq_track() -> None:
     assert tracks[0].tolist() == [0, 21, 2, 2, 0] and tracks[1, 4] == 13  # sensor gaps; commands repeat
 
 
-def test_seq_track_add_many_is_add_in_order() -> None:
-    rng = np.random.default_rng(7)
-    for _ in range(2000):
-        n = int(rng.integers(0, 30))
-        seqs = np.maximum(np.cumsum(rng.choice([-3, 0, 1, 1, 1, 2, 5], size=n)) + int(rng.integers(0, 5)), 0)
-        one, many = SeqTrack(), SeqTrack()
-        for s in seqs:
-            one.add(int(s))
-        cut = int(rng.integers(0, n + 1))
-        many.add_many(seqs[:cut])
-        many.add_many(seqs[cut:])
-        assert many == one
-
-
-def test_a_tap_batch_with_bad_messages_is_written_without_them(tmp_path: Path) -> None:
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_tap_batch_with_bad_messages_is_written_without_them(tmp_path: Path, storage: str) -> None:
     """Messages too short for a stamp, and topics the bag does not record, are left out and counted; the
     rest is in the bag with its own bytes, and the accounting still sees every good sample."""
     from ntzcb_sil.recorder import BagRecorder
@@ -116,7 +105,7 @@ def test_a_tap_batch_with_bad_messages_is_written_without_them(tmp_path: Path) -
     msgs = [(0, wire.encode_sensor(k * 50_000, k, 1e-6, 0, 0, 0)) for k in range(3)]
     msgs += [(0, b"\x00\x01\x00\x00\x05"), (2, b"\x00\x01\x00\x00" + bytes(20)),
              (1, wire.encode_command(0, 0, 0.5, 0, 0, 0, True))]
-    rec = BagRecorder(tmp_path / "bag")
+    rec = BagRecorder(tmp_path / "bag", storage)
     rec.write_batch(decode_batch(encode_batch(0, 0, topics, bytes(t for t, _m in msgs), [m for _t, m in msgs])))
     rec.write_batch(decode_batch(encode_batch(0, 2, topics, b"\x00", [wire.encode_sensor(150_000, 3, 0, 0, 0, 0)])))
     assert rec.stats.malformed == 1 and rec.stats.tap.missing == 1  # batch 1 never arrived

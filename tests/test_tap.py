@@ -54,7 +54,7 @@ def test_tap_batches_what_was_added_in_order() -> None:
         sensor(s)
         command(c)
         sent += [(0, s), (1, c)]
-    tap.add(3, wire.encode_clock(0))
+    tap.adder(3)(wire.encode_clock(0))
     sent.append((3, wire.encode_clock(0)))
     raw = tap.take(200_000)
     assert raw is not None and len(tap) == 0 and tap.seq == 1

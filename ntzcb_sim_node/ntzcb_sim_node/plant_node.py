@@ -51,6 +51,7 @@ from .ros_util import (
     EVENT_QOS,
     LOOP_QOS,
     TAP_QOS,
+    TAP_TOPICS,
     TOPIC_CLOCK,
     TOPIC_COMMAND,
     TOPIC_EVENTS,
@@ -64,7 +65,6 @@ from .ros_util import (
 from .tap import RecordTap
 from .wire import decode_command, encode_clock, encode_sensor
 
-TAP_TOPICS = (TOPIC_SENSORS, TOPIC_COMMAND, TOPIC_STATE, TOPIC_CLOCK)  # index order of the record tap
 TAP_PERIOD = 0.1  # [wall s] the tap also sends what is pending at least this often (slow or stalled runs)
 SILENT_CHUNK = 1000  # samples integrated per callback while the controller is silent (stalled or dead)
 PLANT_PREFIXES = ("rotor.", "amb.", "ntzcb.", "sensor.", "sim.", "controller.")

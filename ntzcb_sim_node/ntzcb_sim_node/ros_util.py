@@ -51,6 +51,8 @@ TOPIC_STATE = "/plant/state"
 TOPIC_EVENTS = "/events"
 TOPIC_CLOCK = "/clock"
 TOPIC_TAP = "/plant/tap"
+# What the record tap carries, in the order of its topic indices (ntzcb_sim_node/tap.py).
+TAP_TOPICS = (TOPIC_SENSORS, TOPIC_COMMAND, TOPIC_STATE, TOPIC_CLOCK)
 SERVICE_INJECT = "/inject_failure"
 
 _ARRAY_TYPES = {"kinds": Parameter.Type.STRING_ARRAY, "targets": Parameter.Type.STRING_ARRAY}

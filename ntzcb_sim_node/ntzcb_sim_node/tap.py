@@ -115,11 +115,6 @@ class RecordTap:
         self.seq = 0
         self._raws: list[bytes] = []
         self._index = bytearray()
-        self.messages = 0
-
-    def add(self, topic_index: int, raw: bytes) -> None:
-        self._raws.append(raw)
-        self._index.append(topic_index)
 
     def adder(self, topic_index: int) -> Callable[[bytes], None]:
         raws, index = self._raws.append, self._index.append
@@ -137,7 +132,6 @@ class RecordTap:
         if not self._raws:
             return None
         raw = encode_batch(stamp_ns, self.seq, self.topics, bytes(self._index), self._raws)
-        self.messages += len(self._raws)
         self.seq += 1
         self._raws.clear()  # the same list and bytearray: adder() closures keep appending to them
         self._index.clear()
