@@ -282,6 +282,7 @@ def _add_catch_study(sub: Any) -> None:
                    help="comparison document to write (default docs/catch-comparison.md)")
     p.add_argument("--no-doc", action="store_true", help="do not write the comparison document")
     p.add_argument("--jobs", "-j", type=POSITIVE_INT, default=os.cpu_count() or 1, help="parallel workers")
+    _add_scheduler(p)
     p.set_defaults(handler=_lazy("ntzcb_sil.studies.catch_study", "cmd_catch_study"))
 
 

@@ -39,3 +39,19 @@ def test_a_reduced_catch_study_writes_its_document_figures_and_data(tmp_path: Pa
         assert d["command"].startswith("ntzcb-sil run amb_failure --in-process")
         assert "sim.contacts_always" in d["command"]
         assert d["finer"]["peak_contact_force_N"] == pytest.approx(d["metrics"]["peak_contact_force_N"], rel=0.05)
+
+
+def test_the_catch_study_on_a_dask_cluster_gives_the_local_numbers(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``--scheduler``: the cases run as Dask tasks on worker processes (which import the module afresh: a case
+    carries its duration) and give the local run's metrics to the bit."""
+    pytest.importorskip("distributed")
+    monkeypatch.setattr(cs, "SPEEDS", (30000.0,))
+    monkeypatch.setattr(cs, "DURATION", 0.08)
+    monkeypatch.setattr(cs, "SENSITIVITY", {})
+    monkeypatch.setattr(cs, "CATCHERS", {k: v for k, v in cs.CATCHERS.items() if k.startswith("conventional, μ = 0.1")})
+    local = cs.run_study(jobs=1)
+    remote = cs.run_study(jobs=1, scheduler="local")
+    assert [r.case for r in remote] == [r.case for r in local] and len(local) == 1
+    assert local[0].metrics["peak_contact_force_N"] > 100.0  # the rotor was caught: not an empty result
+    assert remote[0].metrics == local[0].metrics and remote[0].finer == local[0].finer
+    assert remote[0].case.duration == 0.08

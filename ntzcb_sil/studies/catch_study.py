@@ -17,6 +17,7 @@ import argparse
 import concurrent.futures as cf
 import json
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +27,7 @@ import numpy as np
 
 from ntzcb_sil.analysis.drop import drops_of
 from ntzcb_sil.run import scenario as scen
+from ntzcb_sil.studies.executor import ExecutorLost
 from ntzcb_sim_node.core.config import Value
 from ntzcb_sim_node.core.plant import auto_substeps
 
@@ -58,6 +60,7 @@ class Case:
     speed_rpm: float
     sets: dict[str, Value]
     traces: bool = False
+    duration: float = DURATION  # [s] simulated (a field: a case run on a Dask worker carries it there)
 
 
 @dataclass
@@ -72,9 +75,9 @@ class Result:
 
 
 def cases() -> list[Case]:
-    out = [Case(f"{name} @ {rpm / 1000:g} kr/min", name, rpm, {**sets, "rotor.speed_rpm": rpm}, rpm == SPEEDS[-1])
-           for rpm in SPEEDS for name, sets in CATCHERS.items()]
-    out += [Case(f"{name} @ 30 kr/min", name, 30000.0, {**sets, "rotor.speed_rpm": 30000.0}, False)
+    out = [Case(f"{name} @ {rpm / 1000:g} kr/min", name, rpm, {**sets, "rotor.speed_rpm": rpm}, rpm == SPEEDS[-1],
+                DURATION) for rpm in SPEEDS for name, sets in CATCHERS.items()]
+    out += [Case(f"{name} @ 30 kr/min", name, 30000.0, {**sets, "rotor.speed_rpm": 30000.0}, False, DURATION)
             for name, sets in SENSITIVITY.items()]
     return out
 
@@ -83,14 +86,15 @@ def repeat_command(case: Case) -> str:
     """The command that reproduces a case's numbers over ROS (bag, then report: drop.json)."""
     sets = " ".join(f"--set {k}={v!r}" if isinstance(v, float) else f"--set {k}={v}"
                     for k, v in sorted({**case.sets, "sim.contacts_always": "true"}.items()))
-    return f"ntzcb-sil run amb_failure --in-process {sets} --duration {DURATION:g} --bag BAG && ntzcb-sil report BAG"
+    return (f"ntzcb-sil run amb_failure --in-process {sets} --duration {case.duration:g} --bag BAG && "
+            "ntzcb-sil report BAG")
 
 
 def _run(case: Case, substeps: int = 0) -> tuple[list[dict[str, Any]], Any]:
     from ntzcb_sil.run.batch_loop import run_batch
 
     sets = {**case.sets, "sim.contacts_always": True, **({"sim.substeps": substeps} if substeps else {})}
-    cfg = scen.resolve(scen.load("amb_failure"), sets, DURATION)
+    cfg = scen.resolve(scen.load("amb_failure"), sets, case.duration)
     tr = run_batch(cfg)
     events = [(e.kind, e.target, e.t_apply) for e in tr.events]
     return drops_of(tr.t, tr.y, tr.contacts, events, cfg.plant), tr
@@ -99,7 +103,7 @@ def _run(case: Case, substeps: int = 0) -> tuple[list[dict[str, Any]], Any]:
 def evaluate(case: Case) -> Result:
     """Run one case at its step and at half of it (never raises: a failed run is a result with its reason)."""
     t0 = time.perf_counter()
-    cfg = scen.resolve(scen.load("amb_failure"), dict(case.sets), DURATION)
+    cfg = scen.resolve(scen.load("amb_failure"), dict(case.sets), case.duration)
     n_sub = auto_substeps(cfg.plant, 1.0 / cfg.pid.rate_hz)
     drops, tr = _run(case)
     fine, _ = _run(case, 2 * n_sub)
@@ -112,8 +116,16 @@ def evaluate(case: Case) -> Result:
     return res
 
 
-def run_study(jobs: int = 2) -> list[Result]:
+def run_study(jobs: int = 2, scheduler: str | None = None) -> list[Result]:
+    """Every case: in this process (``jobs`` 1), a local pool of ``jobs`` processes, or (``scheduler``) as Dask
+    tasks on that cluster (:mod:`ntzcb_sil.studies.cluster`; ``local``: a local cluster of ``jobs`` workers),
+    the results in the order of :func:`cases` and the same to the bit wherever they ran."""
     todo = cases()
+    if scheduler:
+        from ntzcb_sil.studies.cluster import DaskExecutor
+
+        with DaskExecutor(scheduler, jobs) as ex:
+            return ex.map(evaluate, todo)
     if jobs <= 1:
         return [evaluate(c) for c in todo]
     with cf.ProcessPoolExecutor(max_workers=jobs) as pool:
@@ -127,7 +139,11 @@ def cmd_catch_study(args: argparse.Namespace) -> int:
     out, doc = Path(args.out), Path(args.doc)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    results = run_study(args.jobs)
+    try:
+        results = run_study(args.jobs, getattr(args, "scheduler", None))
+    except ExecutorLost as e:  # the cluster went away: nothing written (the study is one table)
+        print(f"ntzcb-sil: catch-study: {e}", file=sys.stderr)
+        return 1
     wall = time.perf_counter() - t0
     figures = write_figures(results, out)
     table = [{"case": r.case.name, "catcher": r.case.catcher, "speed_rpm": r.case.speed_rpm, "sets": r.case.sets,

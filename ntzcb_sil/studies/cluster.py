@@ -39,11 +39,11 @@ import socket
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import CancelledError
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from ntzcb_sil.run import domains
 from ntzcb_sil.studies import point
@@ -55,6 +55,8 @@ if TYPE_CHECKING:
     from ntzcb_sil.studies.sweep import Sweep
     from ntzcb_sim_node.core.config import Value
 
+T = TypeVar("T")
+R = TypeVar("R")
 TOKEN_FILE = ".cluster-token"
 IN_USE_S = 60.0  # [s] a worker that delivered a row this recently is "in use" (progress bar)
 FETCH_ATTEMPTS = 3  # tries to fetch one finished point's row from the cluster
@@ -260,6 +262,16 @@ class DaskExecutor:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def map(self, fn: Callable[[T], R], items: list[T]) -> list[R]:
+        """``fn`` of every item, each a Dask task (not a sweep point: e.g. the catch study's cases), the results
+        in the order of ``items``. A task that raised re-raises here; a lost scheduler is :class:`ExecutorLost`."""
+        try:
+            futures = self.client.map(fn, items, pure=False)
+            return list(self.client.gather(futures))
+        except (OSError, TimeoutError) as e:
+            self._lost = True
+            raise ExecutorLost(self._lost_text(f"{type(e).__name__}: {e}")) from None
 
     # -- PointExecutor
     def describe(self) -> str:
