@@ -124,6 +124,10 @@ def _add_run(sub: Any) -> None:
     run.add_argument("--in-process", action="store_true", help="compose all nodes in one executor")
     run.add_argument("--timeout", type=POSITIVE, default=None, help="wall-clock limit [s] (> 0)")
     run.add_argument("--domain", type=DOMAIN_ID, default=None, metavar="N", help=DOMAIN_HELP)
+    run.add_argument("--controller", default=None, metavar="COMMAND",
+                     help="start this command instead of our controller (separate processes only), with the run's "
+                     "--ros-args --params-file appended and NTZCB_RUN_ID, NTZCB_RATE_HZ, NTZCB_PARAMS_FILE set; "
+                     "what it must do: docs/controller-contract.md")
     run.set_defaults(handler=_lazy("ntzcb_sil.run.command", "cmd_run"))
     demo = sub.add_parser("demo", help="amb_failure at 30,000 rpm, recorded")
     demo.set_defaults(handler=_lazy("ntzcb_sil.demo", "cmd_demo"))

@@ -18,6 +18,7 @@ import numpy as np
 from ntzcb_sil.bag.read import read_bag
 from ntzcb_sil.run import scenario as scen
 from ntzcb_sil.run.domains import parse_domain
+from ntzcb_sil.run.external import controller_argv
 from ntzcb_sil.run.graph import RunResult, default_bag_dir, main_print, run_graph
 from ntzcb_sil.run.interrupt import StopFlag
 from ntzcb_sim_node.core.config import ConfigError
@@ -68,7 +69,14 @@ def _run(args: argparse.Namespace, stop: StopFlag, name: str | None, sets: dict[
     sc = scen.load(name or args.scenario)
     sets = sets if sets is not None else scen.parse_sets(args.sets)
     cfg = scen.resolve(sc, sets, args.duration)
-    scen.preflight(cfg, changed=sets)  # before any file or process exists
+    controller = getattr(args, "controller", None)
+    if controller is not None:  # a user's controller (docs/controller-contract.md): it must start; its law is its own
+        if getattr(args, "in_process", False):
+            raise ConfigError("--controller", controller, "runs the controller as a process of its own: not with "
+                              "--in-process", "command line")
+        controller = controller_argv(controller)
+    else:
+        scen.preflight(cfg, changed=sets)  # before any file or process exists
     if getattr(args, "domain", None) is None and os.environ.get("ROS_DOMAIN_ID", "").strip():
         parse_domain(os.environ["ROS_DOMAIN_ID"], "ROS_DOMAIN_ID")  # an id outside 0..101: exit 2, nothing run
     for w in scen.schedule_warnings(cfg):
@@ -81,7 +89,7 @@ def _run(args: argparse.Namespace, stop: StopFlag, name: str | None, sets: dict[
           f"{'in-process' if getattr(args, 'in_process', False) else 'separate processes'}")
     res = run_graph(cfg, sc.name, bag, in_process=getattr(args, "in_process", False),
                     storage=getattr(args, "storage", "mcap"), wall_timeout=getattr(args, "timeout", None), stop=stop,
-                    domain=getattr(args, "domain", None))
+                    domain=getattr(args, "domain", None), controller=controller)
     if res.interrupted:  # one line (and any loss the accounting found), no summary, no node logs
         print(interrupted_line(res, cfg.pid.rate_hz), file=sys.stderr)
         for p in res.problems:

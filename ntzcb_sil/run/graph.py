@@ -10,6 +10,10 @@ Isolation: every run has a ROS domain no other run on the host uses (:mod:`ntzcb
 for the run, or the user's ``ROS_DOMAIN_ID`` / ``--domain``), printed and recorded (``ros_domain_id``), and
 a fresh random identity ``sim.run_id`` that all its nodes get and carry in their messages
 (:mod:`ntzcb_sim_node.ros.foreign`); a run that met another graph ends refused or disturbed (exit 1).
+
+A user's controller (``controller=ARGV``, ``run --controller "COMMAND"``, cross-process only) is started in
+place of ours (:mod:`ntzcb_sil.run.external`, docs/controller-contract.md); our stability preflight is skipped
+for it (we do not know its law), everything else is the same.
 """
 
 from __future__ import annotations
@@ -20,12 +24,14 @@ import functools
 import json
 import os
 import secrets
+import shlex
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,9 +48,10 @@ from msgs_config.msg import FailureEvent
 from ntzcb_sil.bag.recorder import BagRecorder, RecorderNode, RecordStats
 from ntzcb_sil.run.config import RunConfig, validate
 from ntzcb_sil.run.domains import reserve
+from ntzcb_sil.run.external import OPTION, controller_argv, controller_env, process_argv
 from ntzcb_sil.run.interrupt import StopFlag
 from ntzcb_sil.run.scenario import preflight
-from ntzcb_sim_node.core.config import SimParams, Value, nested
+from ntzcb_sim_node.core.config import ConfigError, SimParams, Value, nested
 from ntzcb_sim_node.ros.env import apply_ros_env_defaults
 from ntzcb_sim_node.ros.foreign import REFUSED
 from ntzcb_sim_node.ros.intra import IntraBus
@@ -71,6 +78,8 @@ class RunResult:
     domain: int = -1  # the ROS domain the run ran in
     run_id: str = ""  # its identity (sim.run_id)
     plant_samples: int | None = None  # samples the plant published (its summary, or plant_stopped): None unknown
+    exit_codes: dict[str, int] = field(default_factory=dict)  # of each node process (Popen.returncode)
+    term_seconds: dict[str, float] = field(default_factory=dict)  # wall s from the run's SIGTERM to its exit
 
     @property
     def ok(self) -> bool:
@@ -120,8 +129,9 @@ class _Run:
     moment, even before the first node exists)."""
 
     def __init__(self, cfg: RunConfig, flat: dict[str, Value], bag: Path | None, in_process: bool, intra: bool,
-                 stop: StopFlag) -> None:
+                 stop: StopFlag, controller: Sequence[str] | None = None) -> None:
         self.cfg, self.flat, self.bag, self.in_process, self.stop = cfg, flat, bag, in_process, stop
+        self.controller = list(controller) if controller is not None else None  # a user's argv, or ours
         # Free-running is for latency studies: it keeps the DDS path even in-process.
         self.bus = IntraBus() if in_process and intra and cfg.sim.time_mode != "free" else None
         self.result = RunResult(bag, {}, None)
@@ -189,7 +199,7 @@ class _Run:
             self.executor.add_node(n)
         self.checkpoint()
         if not self.in_process:
-            _spawn(params_path, self.tmp, self.procs)
+            _spawn(params_path, self.tmp, self.procs, self.controller, self.flat)
 
     # ------------------------------------------------------------------ run
     def finished(self) -> bool:
@@ -246,17 +256,23 @@ class _Run:
         stopped = not self.finished()
         if self.plant is not None and stopped:  # composed in-process: the nodes are ours to stop
             self.plant.on_signal(self.stop.name or ("the run's --timeout" if result.problems else "the run command"))
-        for p in self.procs.values():
+        termed: dict[str, float] = {}
+        for name, p in self.procs.items():
             if p.poll() is None:
                 p.send_signal(signal.SIGTERM)
-        deadline = time.monotonic() + 10.0
+                termed[name] = time.monotonic()
+        deadline = time.monotonic() + TERM_GRACE
         while any(p.poll() is None for p in self.procs.values()) and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
+            for name, t_term in termed.items():
+                if name not in result.term_seconds and self.procs[name].poll() is not None:
+                    result.term_seconds[name] = time.monotonic() - t_term
         for name, p in self.procs.items():
             if p.poll() is None:
                 p.kill()
                 p.wait()
                 result.problems.append(f"process '{name}' ignored SIGTERM and was killed")
+        result.exit_codes = {name: int(p.returncode) for name, p in self.procs.items()}
         rec = self.rec_node
         plant_proc = self.procs.get("plant")
         # A plant stopped cleanly says how far it got; one killed (or still importing) says nothing; one that
@@ -317,7 +333,8 @@ class _Run:
 
 
 def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool = False, *,
-              domain: int | None = None, quiet: bool = False, **options: Any) -> RunResult:
+              controller: Sequence[str] | None = None, domain: int | None = None, quiet: bool = False,
+              **options: Any) -> RunResult:
     """Run one scenario configuration in a ROS domain of its own (``domain``, else ``ROS_DOMAIN_ID`` if set,
     else one reserved for the run: :mod:`ntzcb_sil.run.domains`) with a fresh run identity (``sim.run_id``);
     record to ``bag`` (None: no bag). ``options`` are :func:`_run_graph`'s (storage, wall_timeout, intra, ...).
@@ -325,7 +342,16 @@ def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool 
     The domain is printed (unless ``quiet``), in the bag's metadata and ``RunResult.domain``; a bad
     ``ROS_DOMAIN_ID``/``domain`` is a ``ConfigError``, no free domain a ``DomainError``, both before any file
     exists. A run refused by, or disturbed by, another graph in its domain has that in its problems.
+
+    ``controller``: the argv of a user's controller command, started instead of ours (cross-process only:
+    with ``in_process`` a ``ConfigError`` naming ``--controller``; one that cannot be started, too), before
+    anything exists; its law is not checked for stability.
     """
+    if controller is not None:
+        if in_process:
+            raise ConfigError(OPTION, shlex.join(controller), "runs the controller as a process of its own: "
+                              "not with --in-process", "command line")
+        controller = controller_argv(controller)
     dom = reserve(domain)
     # A domain reserved for the run was empty when reserved: the plant need not wait for others' discovery.
     wait = {"sim.discovery_wait": 0.0} if dom.exclusive and cfg.sim.discovery_wait == DISCOVERY_WAIT else {}
@@ -335,7 +361,10 @@ def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool 
         cfg = validate({**cfg.flat, "sim.run_id": secrets.token_hex(6), **wait}, source="run")
         if not quiet:
             print(f"  {dom.describe()}", flush=True)
-        res = _run_graph(cfg, scenario, bag, in_process, quiet=quiet, **options)
+            if controller is not None:
+                print(f"  controller: {shlex.join(controller)} (external: its stability is not checked, we do not "
+                      "know its law)", flush=True)
+        res = _run_graph(cfg, scenario, bag, in_process, quiet=quiet, controller=controller, **options)
     finally:
         if old is None:
             os.environ.pop("ROS_DOMAIN_ID", None)
@@ -355,7 +384,7 @@ def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool 
 
 def _run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool = False, storage: str = "mcap",
               wall_timeout: float | None = None, quiet: bool = False, intra: bool = True,
-              stop: StopFlag | None = None) -> RunResult:
+              stop: StopFlag | None = None, controller: Sequence[str] | None = None) -> RunResult:
     """Run one scenario configuration; record to ``bag`` (None: no bag). Returns the result.
 
     In-process, the loop topics travel over the intra-process bus (``intra=True``, the default) or, with
@@ -376,9 +405,12 @@ def _run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool
             "parameters": json.dumps(flat, sort_keys=True), "failures": json.dumps(cfg.failures()),
             "seed": str(cfg.plant.sensor.seed),
             "run_id": cfg.sim.run_id, "ros_domain_id": os.environ.get("ROS_DOMAIN_ID", "0")}
-    preflight(cfg)  # an unstable loop (unless controller.force) is a ConfigError before any file exists
+    if controller is not None:  # a user's controller: recorded; its law is not ours to check
+        meta.update({"controller": "external", "controller_command": shlex.join(controller)})
+    else:
+        preflight(cfg)  # an unstable loop (unless controller.force) is a ConfigError before any file exists
     with contextlib.nullcontext(stop) if stop is not None else StopFlag() as flag:
-        run = _Run(cfg, flat, bag, in_process, intra, flag)
+        run = _Run(cfg, flat, bag, in_process, intra, flag, controller)
         try:
             run.start(meta, storage)
             run.loop(wall_timeout)
@@ -427,21 +459,34 @@ def _child_setup(cpus: set[int] | None) -> None:
 
 
 PR_SET_PDEATHSIG = 1
+TERM_GRACE = 10.0  # [wall s] a node process SIGTERMed at the end of a run has this long to exit, then SIGKILL
 
 
-def _spawn(params_path: Path, logdir: Path, procs: dict[str, subprocess.Popen[bytes]]) -> None:
+def _spawn(params_path: Path, logdir: Path, procs: dict[str, subprocess.Popen[bytes]],
+           controller: Sequence[str] | None = None, flat: dict[str, Value] | None = None) -> None:
     """Start the node executables into ``procs``, each in a process group of its own: a Ctrl-C at the
-    terminal reaches the run command only, which stops them in order (:meth:`_Run.wind_down`)."""
+    terminal reaches the run command only, which stops them in order (:meth:`_Run.wind_down`).
+    ``controller``: a user's argv started in place of ours (same ROS arguments, log, pinning and process
+    group; the environment of :func:`~ntzcb_sil.run.external.controller_env` besides)."""
     env = dict(os.environ)
     cpus = loop_cpus()
     for pkg, exe in EXECUTABLES:
-        path = Path(get_package_prefix(pkg)) / "lib" / pkg / exe
+        argv = [str(Path(get_package_prefix(pkg)) / "lib" / pkg / exe), "--ros-args", "--params-file",
+                str(params_path)]
+        env_exe = env
+        if exe == "controller" and controller is not None:
+            argv = process_argv(controller, params_path)
+            env_exe = {**env, **controller_env(flat or {}, params_path)}
         log = open(logdir / f"{exe}.log", "wb")
         pin = cpus if cpus is not None and exe in ("plant", "controller") else None
-        procs[exe] = subprocess.Popen([str(path), "--ros-args", "--params-file", str(params_path)],
-                                      stdout=log, stderr=subprocess.STDOUT, env=env, process_group=0,
-                                      preexec_fn=functools.partial(_child_setup, pin))
-        log.close()
+        try:
+            procs[exe] = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env_exe, process_group=0,
+                                          preexec_fn=functools.partial(_child_setup, pin))
+        except OSError as e:  # checked before the run (controller_argv); gone or changed since
+            log.write(f"cannot start {shlex.join(argv)}: {e}\n".encode())
+            raise ConfigError(OPTION, shlex.join(argv), f"could not be started ({e})", "command line") from None
+        finally:
+            log.close()
 
 
 def exit_text(code: int) -> str:
