@@ -46,7 +46,8 @@ def _controller_that(monkeypatch: pytest.MonkeyPatch, sleep_at: int = -1, sleep_
 def test_realtime_never_ahead_of_wall_clock_and_counts_overruns(ros_domain: int,
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     """Paced: sample k is never integrated before t0 + k dt (wall). A 20 ms stall of the controller at sample
-    50 puts the plant 40 periods behind: it catches up at most one period per step, each step an overrun."""
+    50 puts the plant 40 periods behind: it catches up at most one period per step, each step an overrun
+    (released more than dt/10 late); the summary's lateness and command age show the stall."""
     _controller_that(monkeypatch, sleep_at=50, sleep_s=0.02)
     paced: list[tuple[int, float, float]] = []  # (k, wall time after integrating [k-1, k), t0 of the run)
     advance = PlantNode._advance
@@ -70,6 +71,12 @@ def test_realtime_never_ahead_of_wall_clock_and_counts_overruns(ros_domain: int,
     assert s["real_time_factor"] == pytest.approx(s["sim_time"] / s["wall_time"], rel=1e-12)
     assert 0.0 < s["real_time_factor"] <= 1.0
     assert 39 <= s["overruns"] <= 200, s["overruns"]
+    assert s["periods"] == 200 and s["overrun_us"] == pytest.approx(DT / 10 * 1e6)
+    late, age = s["lateness_us"], s["command_age_us"]
+    assert 0.0 <= late["p50"] <= late["p99"] <= late["max"] and 0.0 <= age["p50"] <= age["p99"] <= age["max"]
+    assert late["max"] >= 1e6 * (0.02 - 2 * DT), late  # the period after the stall: released ~19 ms late
+    assert age["max"] >= 1e6 * 0.02, age  # the command answering sample 50 came >= 20 ms after it
+    assert late["p99"] > 1e6 * DT / 10  # 39+ of 200 periods were overruns
 
 
 def test_free_running_reports_jitter_and_command_age(ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:

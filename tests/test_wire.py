@@ -64,3 +64,37 @@ def test_run_identity_in_frame_id_matches_rclpy_and_filters_other_runs(run_id: s
     assert other.decode_sensor(raw) is None and other.decode_command(c) is None  # another run's: not taken
     assert other.decode_sensor(ref) is None  # also through rclpy's decoder
     assert wire.decode_sensor(raw)[1] == 17 and wire.decode_command(c)[1] == 9  # module level: any identity
+
+
+@pytest.mark.parametrize("run_id", ["", "0123456789ab", "x" * 32])
+def test_plant_state_encoding_is_rclpys_bytes(run_id: str) -> None:
+    """The hand-packed PlantState is byte for byte what rclpy serializes for the same message."""
+    from msgs_config.msg import PlantState
+
+    values = [(-1.0) ** i * (i + 1) * 1.25e-7 for i in range(wire.STATE_DOUBLES)]
+    raw = wire.LoopWire(run_id).encode_state(NS, 4_321, PlantState.MODE_TRANSITION, False, True, True, values)
+    m = PlantState()
+    m.header.stamp.sec, m.header.stamp.nanosec = 12, 345_678_901
+    m.header.frame_id = run_id
+    m.seq, m.support_mode = 4_321, PlantState.MODE_TRANSITION
+    m.left_amb_active, m.right_amb_active, m.magnet_on = False, True, True
+    it = iter(values)
+
+    def take(n: int) -> list[float]:
+        return [next(it) for _ in range(n)]
+    m.q, m.q_dot = take(4), take(4)
+    m.xb, m.yb, m.xs, m.ys, m.xa, m.ya = take(6)
+    m.xp1, m.xp2, m.vp1, m.vp2 = take(4)
+    m.contact_force_x, m.contact_force_y, m.penetration_x, m.penetration_y = take(4), take(4), take(4), take(4)
+    (m.magnet_force,) = take(1)
+    m.amb_force, m.applied_current = take(4), take(4)
+    (m.speed_rpm,) = take(1)
+    assert next(it, None) is None
+    # rclpy leaves its alignment padding uninitialised (varying bytes): same length, same message, and ours
+    # zero-padded
+    assert len(raw) == len(serialize_message(m))
+    back = deserialize_message(raw, PlantState)
+    assert back == m and back.seq == 4_321 and back.speed_rpm == values[-1] and list(back.q) == values[:4]
+    assert deserialize_message(serialize_message(back), PlantState) == m
+    offset = 4 + 8 + len(wire.frame_field(run_id)) + 8 + 4  # encapsulation, stamp, frame_id, seq, 4 x uint8
+    assert raw[offset:offset + 4] == b"\0" * 4

@@ -40,6 +40,7 @@ PACKAGE_DIRS = ("", "ntzcb_sim_node", "amb_controller_node")  # PYTHONPATH entri
 FAULTS = "ntzcb_sim_node/ntzcb_sim_node/core/faults.py"
 LOOP = "ntzcb_sim_node/ntzcb_sim_node/core/loop.py"
 PLANT_NODE = "ntzcb_sim_node/ntzcb_sim_node/plant_node.py"
+PACING = "ntzcb_sim_node/ntzcb_sim_node/core/pacing.py"
 STATS = "ntzcb_sil/bag/record_stats.py"
 RECORDER = "ntzcb_sil/bag/recorder.py"
 CONFIG = "ntzcb_sim_node/ntzcb_sim_node/core/config.py"
@@ -171,10 +172,10 @@ MUTANTS: list[Mutant] = [
     M("plant-applied-not-acknowledged", PLANT_NODE, "self._publish_events(s.events, applied=True)",
       "self._publish_events(s.events)", T_PLANT_NODE),
     M("plant-commands-uncounted", PLANT_NODE, '        self.stats["commands"] += 1\n', "", T_PLANT_NODE),
-    M("plant-realtime-unpaced", PLANT_NODE, "            if ahead > 0:\n                time.sleep(ahead)\n",
-      "            if False:\n                time.sleep(ahead)\n", T_PLANT_NODE),
-    M("plant-realtime-overruns-uncounted", PLANT_NODE, '                self.stats["overruns"] += 1\n',
-      "                pass\n", T_PLANT_NODE),
+    M("plant-realtime-unpaced", PLANT_NODE, "            self._pacer.wait(self.loop.k)\n",
+      "            pass\n", T_PLANT_NODE),
+    M("plant-realtime-overruns-uncounted", PACING, "            self.overruns += 1\n",
+      "            pass\n", T_PLANT_NODE + ("tests/test_pacing.py",)),
     M("plant-free-overruns-uncounted", PLANT_NODE, 'self.summary["overruns"] = int(np.sum(per > 1.5 * self.dt))',
       'self.summary["overruns"] = 0', T_PLANT_NODE),
     M("plant-jitter-max-is-p99", PLANT_NODE, '"max": float(np.max(np.abs(per - self.dt)) * 1e6),',

@@ -11,7 +11,11 @@ Time modes (``sim.time_mode``):
   Deterministic; as fast as the graph allows. A command not arriving within ``sim.command_timeout``
   wall seconds is a dead controller: a ``controller_timeout`` event, a left-AMB failure (the catcher takes
   over) and the run goes on holding the last command.
-* ``realtime``: lockstep, never ahead of the wall clock; counts overruns, reports the real-time factor.
+* ``realtime``: lockstep, never ahead of the wall clock: sample k is released at ``t0 + k dt`` by a
+  :class:`~ntzcb_sim_node.core.pacing.Pacer` (sleep to ``sim.spin_margin`` before the deadline, spin the
+  rest; a late sample goes at once). Reports the real-time factor, the lateness of each release (p50, p99,
+  max [µs]), the overruns (released more than a tenth of a period late) and the command age (sample
+  published to its command received, p50, p99, max [µs]).
 * ``free``: a wall-clock timer integrates one period per tick with the latest command held; reports period
   jitter and command age. A newest command older than ``sim.max_command_age`` samples (or no command at all
   within ``sim.command_timeout`` wall seconds of the start) is a dead controller, handled as in lockstep.
@@ -43,7 +47,6 @@ from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 
@@ -51,6 +54,7 @@ from msgs_config.msg import CoilCurrentCommand, ContactState, FailureEvent, Plan
 from ntzcb_sim_node.core.config import PLANT_SCHEMA, PlantConfig, validate_plant
 from ntzcb_sim_node.core.faults import FailureSpec, check_failure
 from ntzcb_sim_node.core.loop import PlantLoop, Sample
+from ntzcb_sim_node.core.pacing import DurationHistogram, Pacer
 from ntzcb_sim_node.core.plant import warm_up
 from ntzcb_sim_node.ros.contacts_wire import encode_contacts
 from ntzcb_sim_node.ros.foreign import FOREIGN_MESSAGE, FOREIGN_PARTICIPANT, GRAPH_PERIOD, REFUSED, GraphWatch
@@ -155,6 +159,10 @@ class PlantNode(Node):
         self._t_start_wall = time.monotonic()
         self._t0_run = 0.0
         self._periods: list[float] = []
+        # realtime: the pacer, and the age of each command when it arrives (from its sample's publication)
+        self._pacer = Pacer(self.dt, margin=self.cfg.sim.spin_margin) if self.mode == "realtime" else None
+        self._command_age = DurationHistogram()
+        self._t_sample = 0.0
         self._ages: list[int] = []
         self._start_timer = self.create_timer(0.01, self._try_start)
         self.graph = GraphWatch(self, {TOPIC_SENSORS: 1, TOPIC_COMMAND: 1})  # this plant, its controller
@@ -233,6 +241,8 @@ class PlantNode(Node):
         self._started = True
         gc.freeze()  # set-up objects (nodes, numba, numpy) leave the collector: no long gen-2 pause mid-loop
         self._t0_run = time.monotonic()
+        if self._pacer is not None:
+            self._pacer.start()  # sample 0's deadline: now (its clock is time.monotonic's here)
         self.get_logger().info(f"run starts: mode={self.mode} rate={self.rate:g} Hz duration={self.cfg.sim.duration} s")
         if self.mode == "free":
             self._last_tick = time.monotonic()
@@ -279,10 +289,12 @@ class PlantNode(Node):
         if s.k % self.cfg.sim.clock_decimation == 0:
             self._send_clock(encode_clock(ns))
         xb, yb, xs, ys = s.y.tolist()
+        if self._pacer is not None:
+            self._t_sample = self._pacer.clock()
         self._send_sensor(self.wire.encode_sensor(ns, s.k, xb, yb, xs, ys, *s.valid))
         self.samples_published += 1
         if s.k % self.cfg.sim.state_decimation == 0:
-            self._send_state(serialize_message(self._state_msg(sim_stamp(s.k, self.rate), s.k)))
+            self._send_state(self._state_raw(round(s.k * 1e9 / self.rate), s.k))  # the stamp of sim_stamp()
         if self.loop.contacts_due:  # every sample of the event windows (docs/catch.md §1)
             c = self.loop.plant.contact_sample()
             self._send_contacts(encode_contacts(ns, self.run_id, s.k, c.normal.tolist(), c.peak.tolist(),
@@ -321,12 +333,8 @@ class PlantNode(Node):
         events = self.loop.advance(u)
         if events:
             self._publish_events(events)
-        if self.mode == "realtime":
-            ahead = self._t0_run + self.loop.k * self.dt - time.monotonic()
-            if ahead > 0:
-                time.sleep(ahead)
-            elif -ahead > self.dt:
-                self.stats["overruns"] += 1
+        if self._pacer is not None:  # realtime: sample k goes out at t0 + k dt, not before
+            self._pacer.wait(self.loop.k)
 
     def _on_command(self, raw: bytes) -> None:
         if self._halted:
@@ -349,6 +357,8 @@ class PlantNode(Node):
         if not self._started or seq != self.loop.k or self.loop.done:
             self._stale_command(seq)
             return
+        if self._pacer is not None:
+            self._command_age.add(self._pacer.clock() - self._t_sample)
         if ns != round(seq * self._period_ns):
             self._bad_stamp(seq, ns)
         self._advance(u)
@@ -437,41 +447,32 @@ class PlantNode(Node):
             return
         self._publish_sample(self.loop.sample())
 
-    def _state_msg(self, stamp: Any, k: int) -> PlantState:
+    def _state_raw(self, ns: int, k: int) -> bytes:
+        """The PlantState of sample ``k`` (stamp ``ns``), hand-packed (ros/wire.py: the bytes rclpy writes)."""
         p = self.loop.plant
         out = p.outputs()
         x = p.state
         sup = p.support
-        m = PlantState()
-        m.header.stamp = stamp
-        m.header.frame_id = self.run_id
-        m.seq = k
-        m.left_amb_active, m.right_amb_active, m.magnet_on = sup.left_amb, sup.right_amb, sup.magnet
         conventional = self.cfg.plant.conventional
         if sup.left_amb:
-            m.support_mode = PlantState.MODE_LEVITATED
+            mode = PlantState.MODE_LEVITATED
         elif conventional:  # the left end on the conventional catcher bearing (no magnet to wait for)
-            m.support_mode = PlantState.MODE_NTZCB
+            mode = PlantState.MODE_NTZCB
         elif sup.magnet and float(x[12]) > 0.99:
-            m.support_mode = PlantState.MODE_NTZCB
+            mode = PlantState.MODE_NTZCB
         elif sup.magnet:
-            m.support_mode = PlantState.MODE_TRANSITION
+            mode = PlantState.MODE_TRANSITION
         else:
-            m.support_mode = PlantState.MODE_UNSUPPORTED
-        m.q = x[0:4].tolist()
-        m.q_dot = x[4:8].tolist()
-        m.xb, m.yb, m.xs, m.ys = p.true_measurement().tolist()
-        m.xa, m.ya = float(out.xa), float(out.ya)
-        m.xp1, m.xp2, m.vp1, m.vp2 = [0.0] * 4 if conventional else x[8:12].tolist()  # the race: /plant/contacts
-        m.contact_force_x = out.contact_fx.tolist()
-        m.contact_force_y = out.contact_fy.tolist()
-        m.penetration_x = out.pen_x.tolist()
-        m.penetration_y = out.pen_y.tolist()
-        m.magnet_force = float(out.magnet_force[0])
-        m.amb_force = out.amb_force.tolist()
-        m.applied_current = p.applied_command.tolist()
-        m.speed_rpm = float(x[14]) * 60.0 / (2.0 * np.pi)
-        return m
+            mode = PlantState.MODE_UNSUPPORTED
+        values: list[float] = x[0:8].tolist()  # q, q_dot
+        values += p.true_measurement().tolist()  # xb, yb, xs, ys
+        values += [float(out.xa), float(out.ya)]
+        values += [0.0] * 4 if conventional else x[8:12].tolist()  # xp1, xp2, vp1, vp2 (the race: /plant/contacts)
+        values += out.contact_fx.tolist() + out.contact_fy.tolist() + out.pen_x.tolist() + out.pen_y.tolist()
+        values.append(float(out.magnet_force[0]))
+        values += out.amb_force.tolist() + p.applied_command.tolist()
+        values.append(float(x[14]) * 60.0 / (2.0 * np.pi))  # speed_rpm
+        return self.wire.encode_state(ns, k, mode, sup.left_amb, sup.right_amb, sup.magnet, values)
 
     # ---------------------------------------------------------------- end
     def _finish(self) -> None:
@@ -497,6 +498,9 @@ class PlantNode(Node):
                 "max": float(np.max(np.abs(per - self.dt)) * 1e6),
             }
             self.summary["overruns"] = int(np.sum(per > 1.5 * self.dt))
+        if self._pacer is not None:  # realtime: lateness_us, overruns, periods, overrun_us; command_age_us
+            self.summary.update(self._pacer.summary())
+            self.summary["command_age_us"] = self._command_age.summary_us()
         if self._ages:
             ages = np.array(self._ages)
             self.summary["command_age_samples"] = {"p50": float(np.percentile(ages, 50)), "max": int(ages.max())}

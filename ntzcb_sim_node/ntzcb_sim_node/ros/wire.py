@@ -1,9 +1,11 @@
 """Fast CDR encoding of the loop messages (the per-sample hot path), byte-compatible with rclpy's.
 
-``RotorDisplacement`` and ``CoilCurrentCommand`` have a fixed layout for a given ``header.frame_id``, and
-``rosgraph_msgs/Clock`` always: XCDR1 little-endian, encapsulation ``00 01 00 00``. Packing them with
-:mod:`struct` costs well under a microsecond, against several microseconds for building a generated message
-object field by field. ``tests/test_wire.py`` checks the bytes against ``rclpy.serialization``.
+``RotorDisplacement``, ``CoilCurrentCommand`` and ``PlantState`` have a fixed layout for a given
+``header.frame_id``, and ``rosgraph_msgs/Clock`` always: XCDR1 little-endian, encapsulation ``00 01 00 00``.
+Packing them with :mod:`struct` costs well under a microsecond, against several microseconds for building a
+generated message object field by field (``PlantState``, every ``sim.state_decimation`` samples: ~60 µs
+through rclpy, which made every 20th period of a 20 kHz realtime run late). ``tests/test_wire.py`` checks
+the bytes against ``rclpy.serialization``.
 
 The ``frame_id`` of our loop messages is the run's identity, ``sim.run_id`` (``""`` for nodes started by
 hand). A :class:`LoopWire` encodes with its run's identity and decodes only messages that carry it: any
@@ -24,6 +26,8 @@ from ntzcb_sim_node.ros.cdr import frame_field
 ENCAP = b"\x00\x01\x00\x00"
 _CLOCK = struct.Struct("<4siI")
 
+STATE_DOUBLES = 44  # float64 fields of PlantState (arrays counted element by element)
+
 Sensor = tuple[int, int, tuple[float, float, float, float], tuple[bool, bool, bool, bool]]
 Command = tuple[int, int, tuple[float, float, float, float], bool]
 
@@ -42,6 +46,8 @@ class LoopWire:
         # stamp sec, nanosec, frame_id (length, chars, NUL, padding), seq, 4 float64, 4 / 2 bool
         self._sensor = struct.Struct(f"<4siI{n}sQ4d4?")
         self._command = struct.Struct(f"<4siI{n}sQ4d2?")
+        # stamp, frame_id, seq, support_mode, 3 bool, padding to 8, the 44 float64 of PlantState in its order
+        self._state = struct.Struct(f"<4siI{n}sQB3?4x{STATE_DOUBLES}d")
         self._sensor_decode = struct.Struct(f"<iI{n}xQ4d4?")
         self._command_decode = struct.Struct(f"<iI{n}xQ4d2?")
         self._frame = frame
@@ -58,6 +64,15 @@ class LoopWire:
         sec, nsec = split_ns(ns)
         return self._command.pack(ENCAP, sec, nsec, self._frame, seq, i_xb, i_yb, i_xa, i_ya, left_active,
                                   right_active)
+
+    def encode_state(self, ns: int, seq: int, support_mode: int, left_amb_active: bool, right_amb_active: bool,
+                     magnet_on: bool, values: list[float]) -> bytes:
+        """A PlantState; ``values`` are its 44 float64 in the order of the definition (``q``, ``q_dot``,
+        ``xb`` .. ``ya``, ``xp1`` .. ``vp2``, contact forces x, y, penetrations x, y, ``magnet_force``,
+        ``amb_force``, ``applied_current``, ``speed_rpm``)."""
+        sec, nsec = split_ns(ns)
+        return self._state.pack(ENCAP, sec, nsec, self._frame, seq, support_mode, left_amb_active,
+                                right_amb_active, magnet_on, *values)
 
     def _ours(self, raw: bytes, size: int) -> bool:
         return len(raw) == size and raw[:2] == b"\x00\x01" and raw[12:self._id_end] == self._id
