@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import io
 import time
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -10,7 +12,8 @@ import rclpy
 from rclpy.context import Context
 
 from amb_controller_node.controller_node import CONTROLLER_PREFIXES, ControllerNode
-from ntzcb_sil.run.graph import run_graph
+from ntzcb_sil.bag.read import run_config
+from ntzcb_sil.run.graph import main_print, run_graph
 from ntzcb_sim_node.core.config import ConfigError
 from ntzcb_sim_node.plant_node import PlantNode
 from ntzcb_sim_node.ros.wire import decode_sensor
@@ -77,6 +80,32 @@ def test_realtime_never_ahead_of_wall_clock_and_counts_overruns(ros_domain: int,
     assert late["max"] >= 1e6 * (0.02 - 2 * DT), late  # the period after the stall: released ~19 ms late
     assert age["max"] >= 1e6 * 0.02, age  # the command answering sample 50 came >= 20 ms after it
     assert late["p99"] > 1e6 * DT / 10  # 39+ of 200 periods were overruns
+
+
+def test_realtime_bag_is_complete_and_keeps_the_pacing_summary(ros_domain: int, tmp_path: Path) -> None:
+    """Recorded in-process in realtime (the pacer's spin inside the shared executor): the bag holds every
+    sample and command (no DATA LOSS), its metadata the plant's summary with the lateness and overruns, and
+    the run's printed line says them."""
+    cfg = config(sim__initial_support="levitated", sim__duration=0.1, sim__time_mode="realtime", **QUIET)
+    res = run_graph(cfg, "levitated", tmp_path / "bag", in_process=True, wall_timeout=60)
+    assert res.ok, res.problems
+    s = res.summary
+    assert s["steps"] == s["periods"] == s["commands"] == 200
+    meta = run_config(tmp_path / "bag")
+    assert meta["record_complete"] == "true"
+    assert meta["record_stats"]["messages"]["/sensors/displacement"] == 200
+    kept = meta["run_summary"]
+    assert kept["lateness_us"] == s["lateness_us"] and kept["overruns"] == s["overruns"]
+    assert kept["command_age_us"] == s["command_age_us"] and kept["command_age_us"]["max"] > 0.0
+    late = kept["lateness_us"]
+    assert 0.0 <= late["p50"] <= late["p99"] <= late["max"]
+    out = io.StringIO()
+    main_print(res, out)
+    assert f"overruns {s['overruns']:,} of 200 (" in out.getvalue() and "lateness p50/p99/max" in out.getvalue()
+    lockstep = io.StringIO()
+    main_print(type(res)(None, {"steps": 5, "sim_time": 0.1, "wall_time": 0.01, "real_time_factor": 10.0}, None),
+               lockstep)
+    assert "lateness" not in lockstep.getvalue() and "real-time factor 10.000" in lockstep.getvalue()
 
 
 def test_free_running_reports_jitter_and_command_age(ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -12,7 +12,7 @@ TOPIC_CONTACTS = "/plant/contacts"  # ContactState at every sample of the event 
 TOPIC_CONFIG = "/run/config"
 CONFIG_TYPE = "std_msgs/msg/String"
 # custom_data values that hold JSON (decoded in /run/config and by bagread.run_config).
-JSON_KEYS = ("parameters", "failures", "record_stats", "timeline", "replay", "run_problems")
+JSON_KEYS = ("parameters", "failures", "record_stats", "timeline", "replay", "run_problems", "run_summary")
 # Topics whose publishers are latched (transient local) when replayed.
 LATCHED_TOPICS = (TOPIC_EVENTS, TOPIC_CONFIG)
 CHUNK_BYTES = 64 * 1024  # the recorder closes the MCAP chunk (and flushes it to the OS) after this many bytes

@@ -348,6 +348,7 @@ class RecorderNode(Node):
                 self.roll.note(msg.kind, msg.source, msg.value)
                 if msg.kind == "run_complete":
                     self.run_complete = msg.detail
+                    rec.set_metadata("run_summary", msg.detail)  # the plant's summary (realtime: lateness_us, ...)
                 elif msg.kind == "plant_stopped" and msg.source == "plant":
                     self.plant_stopped = int(msg.value)
             return on_event

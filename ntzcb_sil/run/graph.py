@@ -517,3 +517,21 @@ def main_print(result: RunResult, out: Any = sys.stdout) -> None:
     s = result.summary
     print(f"steps {s.get('steps')}  simulated {s.get('sim_time', 0):.4f} s  wall {s.get('wall_time', 0):.2f} s  "
           f"real-time factor {s.get('real_time_factor', 0):.3f}  stopped: {s.get('stopped')}", file=out)
+    line = pacing_line(s)
+    if line:
+        print(line, file=out)
+
+
+def pacing_line(s: dict[str, Any]) -> str:
+    """A realtime run's pacing (its summary's ``lateness_us``, ``overruns`` of ``periods``, ``command_age_us``),
+    or "" for the other modes."""
+    late, age = s.get("lateness_us"), s.get("command_age_us") or {}
+    if not late:
+        return ""
+    n, periods = int(s.get("overruns", 0)), int(s.get("periods", 0))
+    share = 100.0 * n / periods if periods else 0.0
+    text = (f"lateness p50/p99/max {late['p50']:.1f}/{late['p99']:.1f}/{late['max']:.1f} µs, overruns {n:,} of "
+            f"{periods:,} ({share:.2f} %; released > {s.get('overrun_us', 0):.0f} µs late)")
+    if age:
+        text += f", command age p50/p99 {age['p50']:.1f}/{age['p99']:.1f} µs"
+    return text
