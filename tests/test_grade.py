@@ -1,6 +1,6 @@
 """Grading the loop: the test excitation, the sensitivity estimate, the linear prediction, the ISO 14839 zones.
 
-* The excitation (amb_controller_node/core/excitation.py) is a pure function of the sample index, zero when
+* The excitation (ntzcb_sim_node/core/excitation.py) is a pure function of the sample index, zero when
   off, summed with the reading before the law, and a run with it off is bit-identical to one without it.
 * The estimator (ntzcb_sil/analysis/sensitivity.py) is exact on a discrete test loop whose sensitivity is known
   in closed form, with a disturbance and a start-up transient that the baseline removes.
@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 
 from amb_controller_node.core.closed_loop import input_sensitivity
-from amb_controller_node.core.excitation import Excitation, ExcitationParams, make_excitation, window_of
 from amb_controller_node.core.loop import ControllerLoop, controller_loop, controller_offsets
 from ntzcb_sil.analysis import sensitivity as sens
 from ntzcb_sil.analysis import zones
@@ -33,6 +32,7 @@ from ntzcb_sil.run.batch_loop import run_batch
 from ntzcb_sil.run.config import RunConfig, validate
 from ntzcb_sil.studies import grade as gr
 from ntzcb_sim_node.core.config import ConfigError
+from ntzcb_sim_node.core.excitation import Excitation, ExcitationParams, make_excitation, window_of
 from ntzcb_sim_node.core.linear import linear_plant_model
 from ntzcb_sim_node.core.loop import initial_support
 

@@ -15,6 +15,7 @@
       amplifier_gain: 1.5
       current_limit: 3.0
       excite_amplitude: 1.0e-06
+      excite_at: controller
       excite_axis: ''
       excite_cycles: 8
       excite_duration: 0.0

@@ -1,7 +1,7 @@
 """Input sensitivity estimated from an excited run, and its linear prediction (pure).
 
 Measurement (ISO 14839-3): the controller sums a test signal ``e`` with one axis's measured displacement,
-``v = y + e`` is what its law sees (:mod:`amb_controller_node.core.excitation`); the input sensitivity is
+``v = y + e`` is what its law sees (:mod:`ntzcb_sim_node.core.excitation`); the input sensitivity is
 ``Gs(jw) = V / E``. With a stepped sine each step's window holds exactly ``p`` periods of ``n`` samples, so the
 single DFT bin
 
@@ -30,8 +30,8 @@ import scipy.optimize as so
 import scipy.signal as ss
 
 from amb_controller_node.core.closed_loop import input_sensitivity
-from amb_controller_node.core.excitation import Step
 from amb_controller_node.core.pid import PidParams
+from ntzcb_sim_node.core.excitation import Step
 from ntzcb_sim_node.core.params import PlantParams
 from ntzcb_sim_node.core.state import Support
 

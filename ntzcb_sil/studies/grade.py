@@ -2,7 +2,7 @@
 linear prediction beside it, and the vibration graded against the clearances (ISO 14839-2).
 
 For every active AMB axis (``xb``, ``yb`` while the left AMB levitates; ``xs``, ``ys``) the controller's test
-excitation (:mod:`amb_controller_node.core.excitation`, a stepped sine on that axis's sensor input, the other
+excitation (:mod:`ntzcb_sim_node.core.excitation`, a stepped sine on that axis's sensor input, the other
 loops closed, the rotor at ``rotor.speed_rpm``) is run three times: a coarse logarithmic sweep from ``--f-min``
 (default 10 Hz, well below the first rigid-body mode) to ``--f-max`` (default 0.95 of the Nyquist frequency),
 then it refines (:func:`refine`): 21 points between the coarse neighbours of the largest measured ``|Gs|``,
@@ -46,13 +46,13 @@ from typing import Any
 import numpy as np
 
 from amb_controller_node.core.closed_loop import growth_rates
-from amb_controller_node.core.excitation import AXES, Excitation, Step
 from amb_controller_node.core.stability import GROWTH_TOL, loop_parameters
 from ntzcb_sil.analysis import sensitivity as sens
 from ntzcb_sil.analysis import zones
 from ntzcb_sil.run import scenario as scen
 from ntzcb_sil.run.config import RunConfig, validate
 from ntzcb_sim_node.core.config import ConfigError, Value
+from ntzcb_sim_node.core.excitation import AXES, Excitation, Step
 from ntzcb_sim_node.core.loop import initial_support
 
 FINE_POINTS = 21  # points of the fine sweep between the coarse neighbours of the maximum
@@ -82,6 +82,7 @@ class GradeOptions:
     axes: tuple[str, ...] = ()  # default: the active ones
     in_process: bool = False  # ros path
     timeout: float = 3600.0  # ros path: wall seconds per run
+    excite_at: str = "controller"  # the summing point (controller.excite_at): plant for a user's controller
 
 
 @dataclass
@@ -211,7 +212,8 @@ def excited(cfg: RunConfig, axis: str, freqs: Sequence[float] | np.ndarray, opts
                               "controller.excite_amplitude": opts.amplitude,
                               "controller.excite_frequencies": [float(f) for f in freqs],
                               "controller.excite_start": 0.0, "controller.excite_settle": settle,
-                              "controller.excite_cycles": opts.cycles, "controller.excite_window": opts.window}
+                              "controller.excite_cycles": opts.cycles, "controller.excite_window": opts.window,
+                              "controller.excite_at": opts.excite_at}
     ex = validate(flat, source="grade")
     n = Excitation(ex.excitation, ex.pid.rate_hz).end
     return validate({**flat, "sim.duration": n / ex.pid.rate_hz}, source="grade")
@@ -244,7 +246,10 @@ def measure(cfg: RunConfig, axis: str, freqs: Sequence[float] | np.ndarray, opts
     steps: list[Step] = ex.steps
     e = np.array(ex.signal(range(n)))
     ch = AXES.index(axis)
-    return sens.stepped_sine_estimate(steps, y[:, ch], e, baseline.get(n)[:, ch])
+    v = y[:n, ch]
+    if ran.excitation.excite_at == "plant":  # the plant published v = y + e (what the controller saw): y = v - e
+        v = v - e
+    return sens.stepped_sine_estimate(steps, v, e, baseline.get(n)[:, ch])
 
 
 def sweep_cycles(plan: np.ndarray, rate_hz: float, cycles: int) -> int:

@@ -23,6 +23,7 @@ from ntzcb_sim_node.core.state import Support
 
 __all__ = [
     "DigitalSteadyState",
+    "DiscreteLaw",
     "amb_dynamic_stiffness",
     "closed_loop_poles",
     "closed_loop_poles_continuous",
@@ -131,6 +132,59 @@ def _rotating_input(a: np.ndarray, bw: np.ndarray, t: float, omega: float) -> np
 
 
 @dataclass(frozen=True)
+class DiscreteLaw:
+    """Any linear per-axis discrete control law, as a state space at ``rate_hz`` [Hz]: per active channel
+    ``xc[k+1] = ad xc[k] + bd v[k]``, ``i[k] = cd xc[k] + dd v[k]`` (``v`` its input [m], ``i`` the command [A];
+    unsaturated, without offsets), the same law on every active channel, measurement i -> command i.
+
+    Where the analysis takes ``pid``, a :class:`DiscreteLaw` may stand instead of a :class:`PidParams` (the
+    Tustin PID is ``DiscreteLaw.of_pid(pid)``): another controller's law (e.g. ``examples/lead_pid``) gets
+    the same stability check, poles and input sensitivity.
+    """
+
+    ad: np.ndarray  # (nc, nc)
+    bd: np.ndarray  # (nc, 1)
+    cd: np.ndarray  # (1, nc) [A/m]
+    dd: np.ndarray  # (1, 1) [A/m]
+    rate_hz: float
+
+    def __post_init__(self) -> None:
+        nc = np.shape(self.ad)[0]
+        shapes = (np.shape(self.ad), np.shape(self.bd), np.shape(self.cd), np.shape(self.dd))
+        if shapes != ((nc, nc), (nc, 1), (1, nc), (1, 1)):
+            raise ValueError(f"a discrete law needs shapes (n,n), (n,1), (1,n), (1,1), got {shapes}")
+        if not self.rate_hz > 0.0:
+            raise ValueError(f"rate_hz must be > 0, got {self.rate_hz!r}")
+
+    @staticmethod
+    def of_pid(pid: PidParams) -> DiscreteLaw:
+        """The paper's Tustin PID (:meth:`DiscretePid.state_space`) as a law."""
+        return DiscreteLaw(*DiscretePid(pid).state_space(), rate_hz=pid.rate_hz)
+
+    @property
+    def period(self) -> float:
+        """Sample period 1/rate_hz [s]."""
+        return 1.0 / self.rate_hz
+
+    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return (np.asarray(self.ad, dtype=float), np.asarray(self.bd, dtype=float),
+                np.asarray(self.cd, dtype=float), np.asarray(self.dd, dtype=float))
+
+    def frequency_response(self, f_hz: float) -> complex:
+        """``i/v`` [A/m] at ``z = exp(j 2 pi f_hz T)``."""
+        ad, bd, cd, dd = self.state_space()
+        z = np.exp(2j * math.pi * f_hz * self.period)
+        return complex((cd @ np.linalg.solve(z * np.eye(ad.shape[0]) - ad, bd) + dd)[0, 0])
+
+
+Law = PidParams | DiscreteLaw  # what the digital-loop analysis closes the plant with
+
+
+def _law(pid: Law | None) -> DiscreteLaw:
+    return pid if isinstance(pid, DiscreteLaw) else DiscreteLaw.of_pid(_default_pid(pid))
+
+
+@dataclass(frozen=True)
 class _DigitalLoop:
     acl: np.ndarray  # closed-loop transition matrix, state [x_plant, x_ctrl, delay buffer]
     plant: LinearPlant
@@ -144,17 +198,18 @@ class _DigitalLoop:
 
 
 def _digital_loop(
-    params: PlantParams, support: Support, pid: PidParams, delay_samples: int, speed_rpm: float | None
+    params: PlantParams, support: Support, pid: Law, delay_samples: int, speed_rpm: float | None
 ) -> _DigitalLoop:
-    """Sampled-data loop: y[k] = C x[k]; u[k] from the Tustin PID (DiscretePid.state_space); the command of
-    sample k acts over [k + d, k + d + 1) (ZOH) with d = ``delay_samples``."""
+    """Sampled-data loop: y[k] = C x[k]; u[k] from the law (the Tustin PID: DiscretePid.state_space, or any
+    :class:`DiscreteLaw`); the command of sample k acts over [k + d, k + d + 1) (ZOH) with d = ``delay_samples``."""
     if int(delay_samples) != delay_samples or delay_samples < 0:
         raise ValueError(f"delay_samples must be an integer >= 0, got {delay_samples!r}")
     d = int(delay_samples)
     m = linear_plant_model(params, support, speed_rpm)
-    t = pid.period
+    law = _law(pid)
+    t = law.period
     phi, gam = _zoh(m.a, m.bu, t)
-    ac, bc, cc, dc, idx = _controller_blocks(DiscretePid(pid).state_space(), m.active)
+    ac, bc, cc, dc, idx = _controller_blocks(law.state_space(), m.active)
     n, nc, na = phi.shape[0], ac.shape[0], len(idx)
     sel = np.zeros((4, na))  # command of the active channels -> 4-vector
     for j, i in enumerate(idx):
@@ -235,7 +290,7 @@ def digital_steady_state(
 def input_sensitivity(
     params: PlantParams,
     support: Support,
-    pid: PidParams | None,
+    pid: Law | None,
     freqs_hz: np.ndarray | list[float],
     delay_samples: int = 0,
     speed_rpm: float | None = None,
@@ -247,9 +302,10 @@ def input_sensitivity(
     ``v = Gs e``; ``Gs = (I - G K)^-1 = S`` with G the sampled plant (command -> measurement) and K the PID
     law, i.e. ``1/(1 + L)`` per loop. ``Gs[:, i, i]`` is axis i's input sensitivity with the other loops
     closed (the order of :data:`~amb_controller_node.core.pid.CHANNELS`: xb, yb, xs, ys); an inactive channel
-    (no command) has ``Gs_ii = 1``. Same loop as :func:`closed_loop_poles` (ZOH, Tustin, ``delay_samples``).
+    (no command) has ``Gs_ii = 1``. Same loop as :func:`closed_loop_poles` (ZOH, Tustin, ``delay_samples``);
+    ``pid`` may be any :class:`DiscreteLaw`.
     """
-    loop = _digital_loop(params, support, _default_pid(pid), delay_samples, speed_rpm)
+    loop = _digital_loop(params, support, _law(pid), delay_samples, speed_rpm)
     n, ntot = loop.n_plant, loop.acl.shape[0]
     cv = np.zeros((4, ntot))
     cv[:, :n] = loop.plant.c
@@ -283,12 +339,12 @@ def unbalance_response_digital(
 def closed_loop_poles(
     params: PlantParams,
     support: Support,
-    pid: PidParams | None = None,
+    pid: Law | None = None,
     delay_samples: int = 0,
     speed_rpm: float | None = None,
 ) -> np.ndarray:
-    """Eigenvalues z of the sampled-data closed loop (unsaturated, linearised)."""
-    return np.linalg.eigvals(_digital_loop(params, support, _default_pid(pid), delay_samples, speed_rpm).acl)
+    """Eigenvalues z of the sampled-data closed loop (unsaturated, linearised; ``pid``: the PID or any law)."""
+    return np.linalg.eigvals(_digital_loop(params, support, _law(pid), delay_samples, speed_rpm).acl)
 
 
 def stability_margin(
@@ -310,13 +366,13 @@ def stability_margin(
 def growth_rates(
     params: PlantParams,
     support: Support,
-    pid: PidParams | None = None,
+    pid: Law | None = None,
     delay_samples: int = 0,
     speed_rpm: float | None = None,
 ) -> np.ndarray:
     """Continuous-equivalent poles ``s = ln(z)/T`` [1/s] of the digital loop, sorted by decreasing real part
-    (``Re s > 0``: growing).  Poles at z = 0 (pure delays) are dropped."""
-    p = _default_pid(pid)
+    (``Re s > 0``: growing).  Poles at z = 0 (pure delays) are dropped. ``pid``: the PID or any law."""
+    p = _law(pid)
     z = closed_loop_poles(params, support, p, delay_samples, speed_rpm)
     z = z[np.abs(z) > 1e-300]
     s = np.log(z.astype(complex)) * p.rate_hz

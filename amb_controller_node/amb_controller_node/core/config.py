@@ -2,8 +2,9 @@
 
 :data:`CONTROLLER_SCHEMA` is :data:`ntzcb_sim_node.core.config.PLANT_SCHEMA` extended by the PID law
 (:class:`~amb_controller_node.core.pid.PidParams`, whose ``rate_hz`` is the plant's ``controller.rate_hz``)
-and the node options (:class:`ControllerOptions`) and the test excitation at its sensor input
-(:class:`~amb_controller_node.core.excitation.ExcitationParams`, ``controller.excite_*``, off by default). The
+and the node options (:class:`ControllerOptions`). The test excitation ``controller.excite_*``
+(:class:`~ntzcb_sim_node.core.excitation.ExcitationParams`, off by default) is a plant group: either core adds
+it, as ``controller.excite_at`` says. The
 controller node needs the plant groups too: its gravity feed-forward and its start-up stability check use the
 plant model, support and delay.
 """
@@ -14,9 +15,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ntzcb_sim_node.core.config import PLANT_SCHEMA, ConfigError, Group, PlantConfig, Value, plant_fields
+from ntzcb_sim_node.core.config import PLANT_SCHEMA, Group, PlantConfig, Value, plant_fields
 
-from .excitation import ExcitationParams, check_nyquist
 from .pid import PidParams
 
 
@@ -38,16 +38,6 @@ DESCRIPTIONS: dict[str, str] = {
     "controller.current_limit": "commanded current limit [A]",
     "controller.force": "start even when the loop is predicted unstable",
     "controller.gravity_feedforward": "add static bias currents as offsets",
-    "controller.excite_axis": "axis whose sensor input gets the test excitation: '' (off) | xb | yb | xs | ys",
-    "controller.excite_signal": "test excitation: stepped_sine | multisine | chirp",
-    "controller.excite_amplitude": "test excitation amplitude (of the sine, each tone, the sweep) [m]",
-    "controller.excite_frequencies": "test excitation frequencies (stepped sine steps, multisine tones; "
-                                     "chirp: start, stop) [Hz]",
-    "controller.excite_start": "simulation time the test excitation starts [s]",
-    "controller.excite_settle": "stepped sine: settling time of each step before its window [s]",
-    "controller.excite_cycles": "stepped sine: least number of whole periods in each step's window",
-    "controller.excite_window": "stepped sine: least length of each step's window [s]",
-    "controller.excite_duration": "multisine: length (0 = to the end); chirp: sweep time [s]",
 }
 
 # Parameters that may be changed while a node runs (controller gains are tunable live).
@@ -55,17 +45,9 @@ RUNTIME_TUNABLE = frozenset({"controller.kp", "controller.ki", "controller.kd", 
 
 
 
-def _check_excitation(built: dict[str, Any], flat: dict[str, Value], source: str) -> None:
-    exc: ExcitationParams = built["excitation"]
-    bound = check_nyquist(exc, built["pid"].rate_hz)
-    if bound:
-        raise ConfigError("controller.excite_frequencies", exc.excite_frequencies, bound, source)
-
-
 CONTROLLER_SCHEMA = PLANT_SCHEMA.extend(
-    [Group("controller", "pid", PidParams), Group("controller", "controller", ControllerOptions),
-     Group("controller", "excitation", ExcitationParams)],
-    DESCRIPTIONS, RUNTIME_TUNABLE, [_check_excitation],
+    [Group("controller", "pid", PidParams), Group("controller", "controller", ControllerOptions)],
+    DESCRIPTIONS, RUNTIME_TUNABLE,
 )
 
 
@@ -75,13 +57,11 @@ class ControllerConfig(PlantConfig):
 
     pid: PidParams
     controller: ControllerOptions
-    excitation: ExcitationParams
 
 
 def controller_fields(built: dict[str, Any], flat: dict[str, Value]) -> dict[str, Any]:
     """The :class:`ControllerConfig` fields from groups built by a schema containing :data:`CONTROLLER_SCHEMA`."""
-    return {**plant_fields(built, flat), "pid": built["pid"], "controller": built["controller"],
-            "excitation": built["excitation"]}
+    return {**plant_fields(built, flat), "pid": built["pid"], "controller": built["controller"]}
 
 
 def validate_controller(values: Mapping[str, object], source: str = "") -> ControllerConfig:

@@ -3,8 +3,8 @@
 Per sample ``k`` with readings ``y`` and validity flags: events due at ``k`` are applied first (a left-AMB
 failure stops the left channels from its sample on; a controller stall makes the controller silent over its
 window), then invalid channels are replaced by their last valid reading, then the test excitation of
-``controller.excite_*`` (if any, :mod:`~amb_controller_node.core.excitation`) is added to its axis (the
-summing point of ISO 14839-3: the law sees ``y + e``), then the PID runs.
+``controller.excite_*`` (if any and ``controller.excite_at = controller``, :mod:`ntzcb_sim_node.core.excitation`)
+is added to its axis (the summing point of ISO 14839-3: the law sees ``y + e``), then the PID runs.
 """
 
 from __future__ import annotations
@@ -15,16 +15,17 @@ from collections.abc import Sequence
 import numpy as np
 
 from amb_controller_node.core.config import ControllerConfig
-from amb_controller_node.core.excitation import Excitation, make_excitation
 from amb_controller_node.core.pid import AmbController, PidParams
+from ntzcb_sim_node.core.excitation import Excitation, make_excitation
 from ntzcb_sim_node.core.loop import initial_support
 from ntzcb_sim_node.core.statics import bias_currents
 
 
 def controller_loop(cfg: ControllerConfig) -> ControllerLoop:
-    """The controller core of a configuration: its PID law, offsets, initial left flag and test excitation."""
+    """The controller core of a configuration: its PID law, offsets, initial left flag and test excitation (the
+    one summed in the controller: ``controller.excite_at = controller``)."""
     return ControllerLoop(cfg.pid, controller_offsets(cfg), left_active=initial_support(cfg).left_amb,
-                          excitation=make_excitation(cfg.excitation, cfg.pid.rate_hz))
+                          excitation=make_excitation(cfg.excitation, cfg.pid.rate_hz, at="controller"))
 
 
 def controller_offsets(cfg: ControllerConfig) -> np.ndarray:

@@ -7,10 +7,11 @@ keys of ``ntzcb-sil run --set KEY=VALUE`` and entries of the scenario files.
 A :class:`Schema` is a list of groups (a dotted prefix and the frozen dataclass whose fields are the
 parameters) plus cross-checks. This module defines :data:`PLANT_SCHEMA`: the physical groups (``rotor``,
 ``amb``, ``ntzcb``, ``sensor``: the fields of :mod:`ntzcb_sim_node.core.params`), ``sim``, ``failure`` and
-the one controller value the plant needs, the sample rate ``controller.rate_hz`` (the plant samples its
-sensors and steps at it). The controller package extends this schema with its own groups
-(:mod:`amb_controller_node.core.config`); names of groups owned by a package above are *foreign* to a
-lower schema: a params file may carry them, the lower node leaves them to their owner.
+the controller values the plant needs, the sample rate ``controller.rate_hz`` (the plant samples its
+sensors and steps at it) and the test excitation ``controller.excite_*`` (:mod:`.excitation`: the plant adds
+it to its published reading with ``controller.excite_at = plant``). The controller package extends this
+schema with its own groups (:mod:`amb_controller_node.core.config`); names of groups owned by a package
+above are *foreign* to a lower schema: a params file may carry them, the lower node leaves them to their owner.
 
 :meth:`Schema.validate` is the single place where a flat ``{name: value}`` mapping becomes checked
 group objects; every error is a :class:`ConfigError` naming the source, key, value and bound.
@@ -25,6 +26,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import MISSING, dataclass, field, fields
 from typing import Any
 
+from ntzcb_sim_node.core.excitation import ExcitationParams, check_nyquist
 from ntzcb_sim_node.core.params import (
     AmbParams,
     CatcherParams,
@@ -245,6 +247,18 @@ DESCRIPTIONS: dict[str, str] = {
     "failure.schedule_targets": "additional scheduled failures: targets",
     "failure.schedule_durations": "additional scheduled failures: durations [s]",
     "failure.schedule_values": "additional scheduled failures: values",
+    "controller.excite_axis": "axis whose sensor input gets the test excitation: '' (off) | xb | yb | xs | ys",
+    "controller.excite_signal": "test excitation: stepped_sine | multisine | chirp",
+    "controller.excite_amplitude": "test excitation amplitude (of the sine, each tone, the sweep) [m]",
+    "controller.excite_frequencies": "test excitation frequencies (stepped sine steps, multisine tones; "
+                                     "chirp: start, stop) [Hz]",
+    "controller.excite_start": "simulation time the test excitation starts [s]",
+    "controller.excite_settle": "stepped sine: settling time of each step before its window [s]",
+    "controller.excite_cycles": "stepped sine: least number of whole periods in each step's window",
+    "controller.excite_window": "stepped sine: least length of each step's window [s]",
+    "controller.excite_duration": "multisine: length (0 = to the end); chirp: sweep time [s]",
+    "controller.excite_at": "who adds the test excitation to the reading: controller (our controller) | plant "
+                            "(the plant publishes reading + excitation: any controller sees it)",
 }
 
 def _int_range(name: str, value: object, lo: int, hi: int) -> None:
@@ -486,13 +500,21 @@ def _check_substeps(built: dict[str, Any], flat: dict[str, Value], source: str) 
                           "rate)", source)
 
 
+def _check_excitation(built: dict[str, Any], flat: dict[str, Value], source: str) -> None:
+    exc: ExcitationParams = built["excitation"]
+    bound = check_nyquist(exc, built["rate"].rate_hz)
+    if bound:
+        raise ConfigError("controller.excite_frequencies", exc.excite_frequencies, bound, source)
+
+
 PLANT_SCHEMA = Schema(
     [Group("rotor", "rotor", RotorParams), Group("amb", "amb", AmbParams), Group("ntzcb", "ntzcb", NtzcbParams),
      Group("sensor", "sensor", SensorParams), Group("catcher", "catcher", CatcherParams),
      Group("conventional_cb", "conventional_cb", ConventionalCbParams),
-     Group("controller", "rate", SampleRate), Group("sim", "sim", SimParams),
-     Group("failure", "failure", FailureParams)],
-    DESCRIPTIONS, checks=[_check_failures, _check_preload, _check_substeps], foreign=("controller",),
+     Group("controller", "rate", SampleRate), Group("controller", "excitation", ExcitationParams),
+     Group("sim", "sim", SimParams), Group("failure", "failure", FailureParams)],
+    DESCRIPTIONS, checks=[_check_failures, _check_preload, _check_substeps, _check_excitation],
+    foreign=("controller",),
 )
 
 
@@ -505,6 +527,7 @@ class PlantConfig:
     failure: FailureParams
     rate_hz: float  # the loop's sample rate (controller.rate_hz) [Hz]
     flat: dict[str, Value]
+    excitation: ExcitationParams  # the test excitation (controller.excite_*; off by default)
 
     def failures(self) -> list[dict[str, Any]]:
         """The scheduled failures as ``{kind, time, target, duration, value}`` sorted by time."""
@@ -516,7 +539,7 @@ def plant_fields(built: dict[str, Any], flat: dict[str, Value]) -> dict[str, Any
     plant = PlantParams(built["rotor"], built["amb"], built["ntzcb"], built["sensor"], built["catcher"],
                         built["conventional_cb"])
     return {"plant": plant, "sim": built["sim"], "failure": built["failure"], "rate_hz": built["rate"].rate_hz,
-            "flat": flat}
+            "flat": flat, "excitation": built["excitation"]}
 
 
 def validate_plant(values: Mapping[str, object], source: str = "") -> PlantConfig:

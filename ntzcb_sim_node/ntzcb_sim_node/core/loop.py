@@ -1,9 +1,10 @@
 """The plant side of one control sample (no ROS).
 
 :class:`PlantLoop` is what the plant node runs per sample: apply the failure events due, sense, filter the
-sensors through the active faults; then, with a command, filter it through the amplifier faults, integrate
-one period and check the numerical safety limits. The pure closed loop that drives it with the controller
-is the system's (:func:`ntzcb_sil.run.batch_loop.run_batch`).
+sensors through the active faults, add the test excitation to its axis when the plant is its summing point
+(``controller.excite_at = plant``: the published reading is ``y + e``); then, with a command, filter it
+through the amplifier faults, integrate one period and check the numerical safety limits. The pure closed
+loop that drives it with the controller is the system's (:func:`ntzcb_sil.run.batch_loop.run_batch`).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ntzcb_sim_node.core.config import PlantConfig
+from ntzcb_sim_node.core.excitation import Excitation, make_excitation
 from ntzcb_sim_node.core.faults import FailureSpec, FaultEngine
 from ntzcb_sim_node.core.plant import ABSURD_COMMAND, PENETRATION, DivergenceError, PlantSim
 from ntzcb_sim_node.core.state import Support
@@ -71,6 +73,7 @@ class PlantLoop:
     plant: PlantSim = field(init=False)
     faults: FaultEngine = field(init=False)
     stopped: str = field(init=False, default="")  # reason the run must end ("" while healthy)
+    excitation: Excitation | None = field(init=False, default=None)  # summed here (excite_at = plant), or None
 
     def __post_init__(self) -> None:
         cfg = self.cfg
@@ -87,6 +90,7 @@ class PlantLoop:
         self.problems = ProblemCounter()
         self._contacts_until = -1  # last sample of the open event window (/plant/contacts)
         self._window = max(0, round(cfg.sim.event_window * rate))
+        self.excitation = make_excitation(cfg.excitation, rate, at="plant")
 
     @property
     def k(self) -> int:
@@ -129,6 +133,10 @@ class PlantLoop:
             if self.faults.left_failed and self.cfg.sim.spin_down_after_failure:
                 self.plant.spin_down = True
         y, valid = self.faults.filter_sensors(self.plant.sense())
+        exc = self.excitation
+        if exc is not None:  # on a copy: the fault engine keeps the reading it saw (a stuck sensor holds it)
+            y = y.copy()
+            y[exc.channel] += exc.value(k)
         return Sample(k, self.t, y, valid, applied)
 
     def advance(self, command: np.ndarray | None) -> list[FailureSpec]:

@@ -1,11 +1,16 @@
 """Additive test excitation at the controller's sensor input (ISO 14839-3's injection point; pure, no ROS).
 
-The controller sums a test signal ``e[k]`` [m] with the measured displacement of one axis before the control
-law: the law sees ``v[k] = y[k] + e[k]``. ``e[k]`` is a pure function of the sample index ``k`` and the
-parameters ``controller.excite_*`` (:class:`ExcitationParams`), so the ROS node and the batch path apply the
-same bits, and a bag's excitation is reconstructed from its recorded configuration and the samples' ``seq``
-(:meth:`Excitation.signal`); nothing else is recorded. ``controller.excite_axis = ''`` (the default) is off:
-no excitation object exists and the loop is unchanged.
+A test signal ``e[k]`` [m] is summed with the measured displacement of one axis before the control law: the
+law sees ``v[k] = y[k] + e[k]``. Where it is summed is ``controller.excite_at``: ``controller`` (the default)
+in our controller core, after its hold of invalid readings (:mod:`amb_controller_node.core.loop`); ``plant``
+in the plant core, which publishes ``y[k] + e[k]`` on its axis after the sensor faults
+(:class:`ntzcb_sim_node.core.loop.PlantLoop`), so that any controller, also one that knows nothing of the
+excitation, sees ``v`` (the same double either way: ``y + e`` is rounded once, by whoever adds it). ``e[k]`` is
+a pure function of the sample index ``k`` and the parameters ``controller.excite_*`` (:class:`ExcitationParams`),
+so the ROS nodes and the batch path apply the same bits, and a bag's excitation is reconstructed from its
+recorded configuration and the samples' ``seq`` (:meth:`Excitation.signal`); nothing else is recorded.
+``controller.excite_axis = ''`` (the default) is off: no excitation object exists and the loop is unchanged.
+The module lives with the plant (a pure signal generator) so that both cores can use it.
 
 Signals (``controller.excite_signal``), each of amplitude ``A = controller.excite_amplitude`` [m], starting at
 ``k0 = ceil(controller.excite_start * rate)``:
@@ -33,6 +38,7 @@ from ntzcb_sim_node.core.params import ParameterError, in_range, one_of
 
 AXES = ("xb", "yb", "xs", "ys")  # the measurement channels, in the order of the controller's input
 SIGNALS = ("stepped_sine", "multisine", "chirp")
+SUMMING_POINTS = ("controller", "plant")  # controller.excite_at: who adds e to the reading
 
 
 @dataclass(frozen=True)
@@ -48,6 +54,7 @@ class ExcitationParams:
     excite_cycles: int = 8  # stepped sine: least number of periods in each step's window
     excite_window: float = 0.01  # stepped sine: least length of each step's window [s]
     excite_duration: float = 0.0  # multisine: length (0 = to the end of the run); chirp: sweep time [s]
+    excite_at: str = "controller"  # controller (our controller core adds e) | plant (the plant publishes y + e)
 
     def __post_init__(self) -> None:
         if self.excite_axis not in ("", *AXES):
@@ -66,6 +73,7 @@ class ExcitationParams:
             raise ParameterError("excite_cycles", c, "must be an integer in [1, 1000000]")
         in_range("excite_window", self.excite_window, 0.0, 1.0e3)
         in_range("excite_duration", self.excite_duration, 0.0, 1.0e6)
+        one_of("excite_at", self.excite_at, SUMMING_POINTS)
         if not self.excite_axis:
             return
         n = len(self.excite_frequencies)
@@ -198,6 +206,8 @@ class Excitation:
         return f"excitation on {p.excite_axis}: {what}, amplitude {p.excite_amplitude:g} m from sample {self.k0}"
 
 
-def make_excitation(params: ExcitationParams, rate_hz: float) -> Excitation | None:
-    """The excitation of ``params``, or None when it is off."""
-    return Excitation(params, rate_hz) if params.active else None
+def make_excitation(params: ExcitationParams, rate_hz: float, at: str | None = None) -> Excitation | None:
+    """The excitation of ``params``, or None when it is off (or, with ``at``, summed elsewhere than ``at``)."""
+    if not params.active or (at is not None and params.excite_at != at):
+        return None
+    return Excitation(params, rate_hz)
