@@ -339,6 +339,14 @@ def _add_bench(sub: Any) -> None:
                    help="simulated seconds per cross-process closed-loop run (in-process: 4x)")
     p.add_argument("--free-duration", type=POSITIVE, default=0.05,
                    help="simulated seconds of the free-running runs")
+    p.add_argument("--realtime-duration", type=POSITIVE, default=1.0,
+                   help="simulated seconds of each realtime run (the real-time figure)")
+    p.add_argument("--realtime-controller", default=None, metavar="COMMAND",
+                   help="a controller command (quoted) for the real-time figure's 5 kHz cross-process variant of "
+                   "a user's controller (default: the example controller in examples/, if present)")
+    p.add_argument("--only", choices=["realtime"], default=None,
+                   help="run only this figure (realtime: the real-time figure alone, e.g. with "
+                   "--realtime-duration 0.2 as a quick check)")
     p.add_argument("--domain", type=DOMAIN_ID, default=None, metavar="N",
                    help="ROS domain of every graph the bench starts, exactly; default: $ROS_DOMAIN_ID if set, else "
                    "one reserved for the bench")

@@ -6,7 +6,15 @@
    trips per second; the intra-process bus bypasses DDS, so its ratio can exceed 1);
 3. plant core alone vs scipy ``solve_ivp`` Radau (``benchmarks/bench_core.py``);
 4. recorder overhead (closed loop in-process and cross-process, with and without a bag);
-5. free-running mode: period jitter p50/p99/max and overruns at the nominal rate and at a lower rate.
+5. free-running mode: period jitter p50/p99/max and overruns at the nominal rate and at a lower rate;
+6. real time (``sim.time_mode=realtime``, :data:`REALTIME`): per variant the real-time factor, the overruns
+   (count and share of the periods), the lateness of each period's release p50/p99/max and the command age
+   (sample published to its command received) p50/p99/max, with the 1-minute load average before and after
+   (the figure moves with the machine's load: the pacer spins, other processes preempt it). In-process
+   20 kHz (``paper_ntzcb``, and ``amb_failure`` whose catch costs more than real time), cross-process 20 kHz
+   (the paper's PID) and 5 kHz (``retuned_pid``: the paper's PID is unstable at 5 kHz), and a user's
+   controller at 5 kHz (``--realtime-controller``; by default the example controller in ``examples/`` if
+   present). ``--only realtime --realtime-duration 0.2`` is a quick run of this figure alone.
 
 The machines are noisy (a 2-core VM: the same run moves by 10-20 % from one repetition to the next, and
 drifts over a minute), so the figures of (1), (2) and (4) are measured in *rounds*: each round runs every
@@ -20,13 +28,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import random
+import shlex
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +85,73 @@ def _free(duration: float, rate_hz: float) -> dict[str, Any]:
             "sustained_steps_per_s": s["steps"] / s["wall_time"],
             "period_jitter_us": s.get("period_jitter_us"), "overruns": s.get("overruns"),
             "command_age_samples": s.get("command_age_samples"), "stopped": s.get("stopped")}
+
+
+@dataclass(frozen=True)
+class RealtimeVariant:
+    """One run of the real-time figure: ``scenario`` at ``rate_hz`` in realtime mode."""
+
+    name: str
+    scenario: str
+    rate_hz: float
+    in_process: bool
+    bag: bool = False
+    sets: tuple[tuple[str, Any], ...] = ()
+    controller: tuple[str, ...] | None = None  # a user's controller argv (cross-process), None: ours
+
+
+PAPER_30K = (("rotor.speed_rpm", 30000.0),)  # the closed-loop figure's case (engaged NTZCB, 30 krpm)
+REALTIME = (
+    RealtimeVariant("in_process_20kHz", "paper_ntzcb", 20000.0, True, sets=PAPER_30K),
+    RealtimeVariant("in_process_20kHz_bag", "paper_ntzcb", 20000.0, True, bag=True, sets=PAPER_30K),
+    RealtimeVariant("in_process_20kHz_amb_failure", "amb_failure", 20000.0, True),
+    RealtimeVariant("cross_process_20kHz", "paper_ntzcb", 20000.0, False, sets=PAPER_30K),
+    RealtimeVariant("cross_process_5kHz", "retuned_pid", 5000.0, False),
+)
+EXAMPLE_CONTROLLER = ROOT / "examples" / "lead_pid" / "lead_pid_controller.py"
+
+
+def realtime_variants(controller: Sequence[str] | None = None) -> tuple[RealtimeVariant, ...]:
+    """:data:`REALTIME`, plus ``controller`` (argv; default: the example controller if it exists) at 5 kHz
+    cross-process on ``retuned_pid``'s case (levitated, 10 krpm)."""
+    if controller is None and EXAMPLE_CONTROLLER.is_file():
+        controller = [sys.executable, str(EXAMPLE_CONTROLLER)]
+    if not controller:
+        return REALTIME
+    return (*REALTIME, RealtimeVariant("cross_process_5kHz_controller", "retuned_pid", 5000.0, False,
+                                       controller=tuple(controller)))
+
+
+def _realtime(v: RealtimeVariant, duration: float) -> dict[str, Any]:
+    """One realtime run; its pacing figures from the plant's summary (docs/performance.md, "Real time")."""
+    from ntzcb_sil.run.graph import run_graph
+
+    sets = {"sim.time_mode": "realtime", "controller.rate_hz": v.rate_hz, **dict(v.sets)}
+    cfg = scen.resolve(scen.load(v.scenario), sets, duration)
+    extra: dict[str, Any] = {"controller": list(v.controller)} if v.controller else {}
+    load = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory() as d:
+        res = run_graph(cfg, "bench", Path(d) / "bag" if v.bag else None, in_process=v.in_process,
+                        wall_timeout=600, quiet=True, **extra)
+    s = res.summary
+    if not s or "lateness_us" not in s:
+        raise RuntimeError(f"realtime bench run {v.name} failed: {res.problems}")
+    periods = int(s["periods"])
+    return {"name": v.name, "scenario": v.scenario, "rate_hz": v.rate_hz, "in_process": v.in_process,
+            "bag": v.bag, "controller": shlex.join(v.controller) if v.controller else "ours",
+            "sim_time": s["sim_time"], "steps": s["steps"], "real_time_factor": s["real_time_factor"],
+            "periods": periods, "overruns": s["overruns"],
+            "overrun_pct": 100.0 * s["overruns"] / periods if periods else 0.0, "overrun_us": s["overrun_us"],
+            "lateness_us": s["lateness_us"], "command_age_us": s.get("command_age_us"),
+            "load_average_1min": [load, os.getloadavg()[0]], "stopped": s.get("stopped"),
+            "problems": res.problems}
+
+
+def realtime_figure(duration: float, controller: Sequence[str] | None = None,
+                    only: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    """The real-time figure: every variant of :func:`realtime_variants` (or those named in ``only``) once,
+    ``duration`` simulated seconds each, in order."""
+    return [_realtime(v, duration) for v in realtime_variants(controller) if only is None or v.name in only]
 
 
 def _core(reps: int) -> dict[str, Any]:
@@ -129,8 +207,15 @@ def _round(rng: random.Random, n_pingpong: int, duration: float) -> dict[str, fl
     return {name: out[name] for name in ROUND}
 
 
-def run_bench(reps: int, n_pingpong: int, duration: float, free_duration: float, seed: int = 1) -> dict[str, Any]:
+def run_bench(reps: int, n_pingpong: int, duration: float, free_duration: float, seed: int = 1,
+              realtime_duration: float = 1.0, realtime_controller: Sequence[str] | None = None,
+              only_realtime: bool = False) -> dict[str, Any]:
+    """Every figure (module docstring); ``only_realtime``: figure 6 alone."""
     t0 = time.monotonic()
+    if only_realtime:
+        return {"machine": {"python": sys.version.split()[0]},
+                "realtime": realtime_figure(realtime_duration, realtime_controller),
+                "bench_wall_s": time.monotonic() - t0}
     out: dict[str, Any] = {"machine": {"python": sys.version.split()[0]}, "reps": reps,
                            "protocol": "rounds of every variant in shuffled order; ratios within a round"}
     rng = random.Random(seed)
@@ -164,11 +249,28 @@ def run_bench(reps: int, n_pingpong: int, duration: float, free_duration: float,
                           "overhead_fraction": cost}
     out["recorder_overhead"] = overhead
     out["free_running"] = [_free(free_duration, 20000.0), _free(free_duration, 2000.0)]
+    out["realtime"] = realtime_figure(realtime_duration, realtime_controller)
     out["bench_wall_s"] = time.monotonic() - t0
     return out
 
 
+def realtime_line(f: dict[str, Any]) -> str:
+    """One variant of the real-time figure, as printed."""
+    late, age = f["lateness_us"], f.get("command_age_us") or {}
+    text = (f"realtime {f['name']} ({f['scenario']}, {f['rate_hz']:.0f} Hz, controller {f['controller']}): "
+            f"RTF {f['real_time_factor']:.3f}, overruns {f['overruns']} of {f['periods']} "
+            f"({f['overrun_pct']:.2f} %, > {f['overrun_us']:.0f} µs late), lateness p50/p99/max "
+            f"{late['p50']:.1f}/{late['p99']:.1f}/{late['max']:.1f} µs")
+    if age:
+        text += f", command age p50/p99 {age['p50']:.1f}/{age['p99']:.1f} µs"
+    return text + f"; load {f['load_average_1min'][0]:.2f}-{f['load_average_1min'][1]:.2f}"
+
+
 def _print(r: dict[str, Any]) -> None:
+    if "pingpong_round_trips_per_s" not in r:  # --only realtime
+        for f in r["realtime"]:
+            print(realtime_line(f))
+        return
     pp = r["pingpong_round_trips_per_s"]
     print(f"ping-pong ceiling: in-process {pp['in_process']['median']:.0f}/s, "
           f"cross-process {pp['cross_process']['median']:.0f}/s")
@@ -185,6 +287,8 @@ def _print(r: dict[str, Any]) -> None:
     for f in r["free_running"]:
         print(f"free-running at {f['rate_hz']:.0f} Hz: sustained {f['sustained_steps_per_s']:.0f} steps/s, "
               f"jitter {f['period_jitter_us']}, overruns {f['overruns']}")
+    for f in r.get("realtime", []):
+        print(realtime_line(f))
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -193,7 +297,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     # every graph of the bench (ping-pong, closed loops) in one domain no other run uses (or the one given)
     with process_domain(getattr(args, "domain", None)) as domain:
         print(f"bench: {domain.describe()}")
-        r = run_bench(args.reps, args.pingpong, args.duration, args.free_duration)
+        controller = shlex.split(args.realtime_controller) if getattr(args, "realtime_controller", None) else None
+        r = run_bench(args.reps, args.pingpong, args.duration, args.free_duration,
+                      realtime_duration=getattr(args, "realtime_duration", 1.0), realtime_controller=controller,
+                      only_realtime=getattr(args, "only", None) == "realtime")
     _print(r)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(r, indent=2))
