@@ -6,7 +6,7 @@
 * ``report``: :mod:`ntzcb_sil.report.report`; ``sweep``: :mod:`ntzcb_sil.studies.sweep`;
   ``paper``: :mod:`ntzcb_sil.studies.paper`; ``grade``: :mod:`ntzcb_sil.studies.grade`;
   ``catch-study``: :mod:`ntzcb_sil.studies.catch_study`;
-  ``bench``: :mod:`ntzcb_sil.bench.bench`
+  ``bench``: :mod:`ntzcb_sil.bench.bench`; ``conformance``: :mod:`ntzcb_sil.conformance.command`
 
 A command's module is imported only when it runs. Exit codes: 0 success, 1 the run failed (peer died, data
 lost, interrupted), 2 bad configuration or usage: a bad option value (checked here, by its type), a
@@ -353,12 +353,34 @@ def _add_bench(sub: Any) -> None:
     p.set_defaults(handler=_lazy("ntzcb_sil.bench.bench", "cmd_bench"))
 
 
+CONFORMANCE_DESCRIPTION = """\
+Check a controller of your own against the contract of docs/controller-contract.md: two short recorded runs
+with COMMAND started in place of our controller (levitated 0.1 s; amb_failure, the left AMB failing at 20 ms,
+0.1 s), one row per check: joins (the controller_ready handshake, not refused), lockstep (every sample answered
+once, seq and stamp the sample's, no watchdog timeout), holds the rotor (within half the clearance),
+survives an AMB failure (answers to the end, the right end held), no stale commands, clean shutdown on SIGTERM
+(exit code 0). A failure says why. Writes DIR/conformance.json and the bags in DIR/bags. Exit 0 all passed,
+1 a check failed, 2 bad usage.
+"""
+
+
+def _add_conformance(sub: Any) -> None:
+    p = sub.add_parser("conformance", help="check a controller command against the controller contract (pass/fail "
+                       "table)", description=CONFORMANCE_DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("command", metavar="COMMAND", help="the controller command line, quoted (split like a shell does)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter in both runs, e.g. controller.rate_hz=5000 (repeatable)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default out/conformance/TIME)")
+    p.set_defaults(handler=_lazy("ntzcb_sil.conformance.command", "cmd_conformance"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="ntzcb-sil", description="AMB rotor + NTZCB software-in-the-loop bench",
                  epilog="`ntzcb-sil COMMAND --help` explains the options of a command.")
     sub = ap.add_subparsers(dest="cmd", metavar="COMMAND", title="commands")
     for add in (_add_run, _add_replay_cmd, _add_diff_cmd, _add_rerun, _add_report, _add_repair, _add_sweep,
-                _add_paper, _add_catch_study, _add_grade, _add_bench):
+                _add_paper, _add_catch_study, _add_grade, _add_bench, _add_conformance):
         add(sub)
     return ap
 

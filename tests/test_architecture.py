@@ -28,6 +28,7 @@ SIL_ALLOWED = {
     "report": {"report", "bag", "analysis", "run"},
     "studies": {"studies", "run", "bag", "analysis"},
     "bench": {"bench", "run"},
+    "conformance": {"conformance", "run", "bag", "analysis"},
 }
 
 

@@ -24,9 +24,10 @@ pytestmark = pytest.mark.timeout(300)
 
 OUR_CONTROLLER = str(Path(sys.prefix) / "lib" / "amb_controller_node" / "controller")  # EXECUTABLES, ament layout
 # Differ between two runs by design, whatever the controller: the run identity, its domain, the recorder's
-# flush count (wall-clock batching) and the order in which the start-up events reached it (the timeline);
-# and, with a user's controller, the two keys that say so.
-METADATA_EXCEPTED = {"run_id", "ros_domain_id", "record_stats", "timeline", "controller", "controller_command"}
+# flush count (wall-clock batching), the order in which the start-up events reached it (the timeline) and the
+# plant's summary (wall-clock figures); and, with a user's controller, the two keys that say so.
+METADATA_EXCEPTED = {"run_id", "ros_domain_id", "record_stats", "timeline", "run_summary", "controller",
+                     "controller_command"}
 
 
 def test_our_controller_as_an_external_command_records_the_bag_of_the_built_in_run(tmp_path: Path,

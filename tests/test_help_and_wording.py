@@ -18,7 +18,7 @@ from ntzcb_sim_node.core.params import ParameterError, RotorParams
 pytestmark = pytest.mark.timeout(120)
 
 COMMANDS = ("run", "demo", "scenarios", "check", "replay", "diff", "rerun", "report", "repair", "sweep", "paper",
-            "catch-study", "grade", "bench")
+            "catch-study", "grade", "bench", "conformance")
 
 
 def _subparsers() -> dict[str, argparse.ArgumentParser]:

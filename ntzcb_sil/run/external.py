@@ -4,7 +4,8 @@ check before anything runs, and what it is handed.
 The command (``shlex.split`` of ``COMMAND``) is started in place of our controller executable, with
 ``--ros-args --params-file PARAMS`` appended (the run's one parameters file, every parameter of the run under
 ``/**``), in the run's ROS domain (``ROS_DOMAIN_ID``), and with the essentials in environment variables so
-that a controller need not parse YAML (:data:`ENV_PARAMS_FILE`, :data:`ENV_RUN_ID`, :data:`ENV_RATE_HZ`).
+that a controller need not parse YAML (:data:`ENV_PARAMS_FILE`, :data:`ENV_RUN_ID`, :data:`ENV_RATE_HZ`,
+:data:`ENV_DURATION`, :data:`ENV_INITIAL_SUPPORT`).
 Everything else of the run is unchanged; docs/controller-contract.md is what the controller must do.
 """
 
@@ -22,6 +23,7 @@ ENV_PARAMS_FILE = "NTZCB_PARAMS_FILE"  # the run's --params-file (YAML, every pa
 ENV_RUN_ID = "NTZCB_RUN_ID"  # sim.run_id: the header.frame_id of every message of the run
 ENV_RATE_HZ = "NTZCB_RATE_HZ"  # controller.rate_hz [Hz]: the plant samples at this rate
 ENV_DURATION = "NTZCB_DURATION"  # sim.duration [simulated s]
+ENV_INITIAL_SUPPORT = "NTZCB_INITIAL_SUPPORT"  # sim.initial_support: levitated (both AMBs) | ntzcb (left end caught)
 OPTION = "--controller"
 
 
@@ -56,7 +58,8 @@ def controller_env(flat: dict[str, Value], params_path: Path) -> dict[str, str]:
     """The environment variables handed to a user's controller (besides ``ROS_DOMAIN_ID``)."""
     return {ENV_PARAMS_FILE: str(params_path), ENV_RUN_ID: str(flat["sim.run_id"]),
             ENV_RATE_HZ: repr(float(flat["controller.rate_hz"])),  # type: ignore[arg-type]
-            ENV_DURATION: repr(float(flat["sim.duration"]))}  # type: ignore[arg-type]
+            ENV_DURATION: repr(float(flat["sim.duration"])),  # type: ignore[arg-type]
+            ENV_INITIAL_SUPPORT: str(flat["sim.initial_support"])}
 
 
 def process_argv(controller: Sequence[str], params_path: Path) -> list[str]:
