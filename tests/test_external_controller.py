@@ -84,3 +84,11 @@ def test_an_external_controller_is_cross_process_only(tmp_path: Path, capsys: py
                  OUR_CONTROLLER]) == 2
     assert "not with --in-process" in capsys.readouterr().err
     assert not (tmp_path / "b").exists()
+
+
+def test_rerun_refuses_a_bag_of_a_users_controller(tmp_path: Path) -> None:
+    from ntzcb_sil.replay.rerun import not_a_reference
+
+    why = not_a_reference(tmp_path, {"controller": "external", "controller_command": "./my_ctl --fast"})
+    assert why is not None and "./my_ctl --fast" in why and "--controller" in why
+    assert not_a_reference(tmp_path, {}) is None

@@ -63,7 +63,7 @@ class Evidence:
             if p.startswith("process 'controller'") and "before the end of the run" in p:
                 code = self.result.exit_codes.get("controller")
                 how = exit_text(code) if code is not None else p
-                return f"the command {how.split(' (')[0]} during the run{self.log_tail()}"
+                return f"the command {how.split(' (')[0]} before the end of the run{self.log_tail()}"
         return ""
 
     @property
@@ -103,7 +103,10 @@ def joins(ev: Evidence) -> Row:
     plant_log = r.logs.get("plant", "")
     if not s and r.exit_codes.get("controller") not in (None, 0) and not r.plant_samples:
         code = r.exit_codes["controller"]
-        return Row("joins", False, f"the command {exit_text(code)} before the first sample{ev.log_tail()}", ev.name)
+        hint = ("; start it with an interpreter that has rclpy and msgs_config (e.g. .venv/bin/python SCRIPT)"
+                if "ModuleNotFoundError" in r.logs.get("controller", "") else "")
+        return Row("joins", False, f"the command {exit_text(code).split(' (')[0]} before the first sample"
+                   f"{ev.log_tail()}{hint}", ev.name)
     m = re.search(r"starting after ([\d.]+) s without all peers .*not announced: ([^)]*)\)", plant_log)
     if m and "controller" in m[2]:
         qos = ""

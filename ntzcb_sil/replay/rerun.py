@@ -9,7 +9,8 @@ with the original, bit for bit on decoded values: ``/sensors/displacement``, ``/
 
 Exit codes: 0 identical, 1 different or the re-run failed, 2 the bag cannot be re-run (not lockstep, no
 recorded parameters, unreadable; or its record is not a whole plant run: a controller replay, a repaired
-bag, an interrupted run or one that did not end cleanly, whose re-run could only come out different).
+bag, an interrupted run or one that did not end cleanly, whose re-run could only come out different; a run
+with a user's controller, ``run --controller``, which a re-run would replace by ours).
 """
 
 from __future__ import annotations
@@ -37,6 +38,9 @@ def not_a_reference(bag: Path, rc: dict[str, Any]) -> str | None:
         src = replay.get("source", "?") if isinstance(replay, dict) else "?"
         return (f"{bag} is a controller replay (open loop, of {src}): it holds no plant run to reproduce; "
                 "re-run its source bag, or replay the source again with `ntzcb-sil replay --controller`")
+    if rc.get("controller") == "external":
+        return (f"{bag} was run with a user's controller ({rc.get('controller_command', '?')}): a re-run starts ours; "
+                "run it again with `ntzcb-sil run SCENARIO --controller \"COMMAND\"` and compare with `ntzcb-sil diff`")
     if rc.get("repaired") == "true":
         return (f"{bag} was repaired after its recorder was killed: it ends where the recorder died "
                 f"({rc.get('repair_note', '')}), a re-run goes to sim.duration, so the two cannot be identical")
