@@ -299,7 +299,9 @@ Also grades the vibration of the unexcited run per ISO 14839-2 (peak displacemen
 minimum clearance of each end). A coarse log sweep is refined around the largest |Gs| until it stays put.
 
 Paths: batch (default) runs the pure plant and controller cores; ros runs the real nodes (each sweep a
-recorded run in DIR/bags). Both give the same numbers. Output in --out (default out/grade/SCENARIO):
+recorded run in DIR/bags). Both give the same numbers. --controller "COMMAND" grades a user's controller on
+the ros path, the plant adding the excitation to the reading it publishes (--controller-model FILE: the
+prediction from its law; examples/lead_pid). Output in --out (default out/grade/SCENARIO):
 sensitivity.json, sensitivity.csv, sensitivity.png, vibration.json, settings.json, summary.md. docs/grading.md
 explains the method and grades the paper's PID.
 """
@@ -326,6 +328,12 @@ def _add_grade(sub: Any) -> None:
                    help="settling time per step [s] (default: 9 time constants of the least damped mode)")
     p.add_argument("--frequencies", default=None, metavar="F1,F2,...",
                    help="measure at these frequencies only [Hz] (no sweep, no refinement)")
+    p.add_argument("--controller", default=None, metavar="COMMAND",
+                   help="grade a user's controller (docs/controller-contract.md) in place of ours: the ros path, "
+                        "the excitation summed in the plant (controller.excite_at=plant)")
+    p.add_argument("--controller-model", default=None, metavar="FILE",
+                   help="with --controller: JSON of its per-axis discrete law (rate_hz, ad, bd, cd, dd) for the "
+                        "prediction and the settling time (without: no prediction)")
     p.set_defaults(handler=_lazy("ntzcb_sil.studies.grade", "cmd_grade"))
 
 

@@ -29,8 +29,7 @@ import numpy as np
 import scipy.optimize as so
 import scipy.signal as ss
 
-from amb_controller_node.core.closed_loop import input_sensitivity
-from amb_controller_node.core.pid import PidParams
+from amb_controller_node.core.closed_loop import Law, input_sensitivity
 from ntzcb_sim_node.core.excitation import Step
 from ntzcb_sim_node.core.params import PlantParams
 from ntzcb_sim_node.core.state import Support
@@ -83,13 +82,13 @@ def h1_estimate(e: np.ndarray, v: np.ndarray, rate_hz: float, nperseg: int = 409
         return f, sev / see
 
 
-def predicted(plant: PlantParams, support: Support, pid: PidParams, freqs_hz: np.ndarray, delay_samples: int,
+def predicted(plant: PlantParams, support: Support, pid: Law, freqs_hz: np.ndarray, delay_samples: int,
               speed_rpm: float, channel: int) -> np.ndarray:
     """The linear prediction ``Gs_ii`` (complex) of ``channel`` at ``freqs_hz`` (closed_loop.input_sensitivity)."""
     return input_sensitivity(plant, support, pid, freqs_hz, delay_samples, speed_rpm)[:, channel, channel]
 
 
-def predicted_peak(plant: PlantParams, support: Support, pid: PidParams, delay_samples: int, speed_rpm: float,
+def predicted_peak(plant: PlantParams, support: Support, pid: Law, delay_samples: int, speed_rpm: float,
                    channel: int, f_lo: float, f_hi: float) -> tuple[float, float]:
     """Maximum of the predicted ``|Gs_ii|`` over ``[f_lo, f_hi]`` Hz and its frequency: a dense log grid, then a
     bounded scalar search between the grid neighbours of the largest value (to 1e-6 Hz)."""
@@ -107,7 +106,7 @@ def predicted_peak(plant: PlantParams, support: Support, pid: PidParams, delay_s
     return float(mag[j]), float(grid[j])
 
 
-def half_power_width(plant: PlantParams, support: Support, pid: PidParams, delay_samples: int, speed_rpm: float,
+def half_power_width(plant: PlantParams, support: Support, pid: Law, delay_samples: int, speed_rpm: float,
                      channel: int, f_peak: float, peak: float) -> float:
     """Width [Hz] between the frequencies either side of ``f_peak`` where the predicted ``|Gs_ii|`` falls to
     ``peak / sqrt 2`` (searched within a factor 1.5 either side; that span where it does not fall so far)."""

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -45,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from amb_controller_node.core.closed_loop import growth_rates
+from amb_controller_node.core.closed_loop import DiscreteLaw, Law, growth_rates
 from amb_controller_node.core.stability import GROWTH_TOL, loop_parameters
 from ntzcb_sil.analysis import sensitivity as sens
 from ntzcb_sil.analysis import zones
@@ -62,6 +63,23 @@ MAX_REFINEMENTS = 6  # the fine and at most five finer sweeps per refined region
 SETTLE_TIME_CONSTANTS = 9.0  # automatic settle: this many time constants of the least damped mode in the band
 SETTLE_RANGE = (0.02, 0.5)  # [s]
 VIBRATION_SETTLE = 0.02  # [s] the vibration grade leaves out the start from rest (as the report's windows)
+EXTERNAL_SETTLE = 0.2  # [s] settle per step for a user's controller without a model (no modes to time it by)
+NO_MODEL = "no model of the controller's law"
+
+
+def load_model(path: str | Path) -> DiscreteLaw:
+    """A user's controller's per-axis linear law (``--controller-model FILE``): JSON with ``rate_hz`` [Hz] and
+    the discrete state space ``ad``, ``bd``, ``cd``, ``dd`` (lists of rows; ``i = K(z) v`` [A/m], the same law on
+    every axis, unsaturated, without offsets): :class:`~amb_controller_node.core.closed_loop.DiscreteLaw`."""
+    import json
+
+    try:
+        d = json.loads(Path(path).read_text())
+        ad, bd, cd, dd = (np.array(d[k], dtype=float) for k in ("ad", "bd", "cd", "dd"))
+        return DiscreteLaw(ad, bd, cd, dd, rate_hz=float(d["rate_hz"]))
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ConfigError("--controller-model", str(path), f"must be a JSON file of rate_hz, ad, bd, cd, dd ({e})",
+                          "command line") from None
 
 
 class GradeError(RuntimeError):
@@ -83,6 +101,8 @@ class GradeOptions:
     in_process: bool = False  # ros path
     timeout: float = 3600.0  # ros path: wall seconds per run
     excite_at: str = "controller"  # the summing point (controller.excite_at): plant for a user's controller
+    controller: tuple[str, ...] = ()  # a user's controller command (argv), run in place of ours (ros path)
+    model: str = ""  # with controller: a JSON file of its per-axis discrete law (load_model), for the prediction
 
 
 @dataclass
@@ -103,6 +123,13 @@ class AxisResult:
     def summary(self) -> dict[str, Any]:
         j = self.peak_index
         peak = float(abs(self.gs[j]))
+        out = {"peak": peak, "peak_db": zones.db(peak), "peak_frequency_hz": float(self.f[j]),
+               "zone": zones.sensitivity_zone(peak), "max_distortion": float(np.max(self.distortion)),
+               "points": len(self.f), "sweeps": self.stages}
+        if not math.isfinite(self.predicted_peak):  # a user's controller without a model of its law
+            return {**out, "predicted_peak": None, "predicted_peak_frequency_hz": None, "predicted_zone": None,
+                    "predicted_at_measured_peak": None, "max_relative_deviation": None,
+                    "peak_relative_deviation": None, "prediction": NO_MODEL}
         rel = np.abs(self.gs - self.predicted) / np.abs(self.predicted)
         return {"peak": peak, "peak_db": zones.db(peak), "peak_frequency_hz": float(self.f[j]),
                 "zone": zones.sensitivity_zone(peak), "predicted_peak": self.predicted_peak,
@@ -129,7 +156,7 @@ def batch_runner(cfg: RunConfig, n: int, label: str) -> tuple[np.ndarray, RunCon
     return tr.y, cfg
 
 
-def ros_runner(out: Path, in_process: bool, timeout: float) -> Runner:
+def ros_runner(out: Path, in_process: bool, timeout: float, controller: Sequence[str] = ()) -> Runner:
     """A runner through the real nodes (``run_graph``), each run recorded to ``out/LABEL``; the readings and the
     configuration come back from the bag (the excitation is rebuilt from the bag's recorded parameters)."""
 
@@ -140,7 +167,8 @@ def ros_runner(out: Path, in_process: bool, timeout: float) -> Runner:
         bag = out / label
         if bag.exists():
             raise ConfigError("--out", str(out), f"holds the bag {bag} already (bags are never overwritten)")
-        res = run_graph(cfg, "grade", bag, in_process=in_process, quiet=True, wall_timeout=timeout)
+        res = run_graph(cfg, "grade", bag, in_process=in_process, quiet=True, wall_timeout=timeout,
+                        controller=list(controller) or None)
         # A node slow to stop after its complete run (killed after 10 s) does not touch what the bag holds.
         late = [q for q in res.problems if q.endswith("ignored SIGTERM and was killed")]
         if res.interrupted or len(late) < len(res.problems) or res.summary.get("stopped") != "duration":
@@ -169,13 +197,16 @@ def graded_config(cfg: RunConfig) -> RunConfig:
     return validate(flat, source="grade")
 
 
-def graded_loop_check(cfg: RunConfig, sets: dict[str, Any]) -> tuple[RunConfig, str]:
+def graded_loop_check(cfg: RunConfig, sets: dict[str, Any], law: Law | None = None,
+                      external: bool = False) -> tuple[RunConfig, str]:
     """The graded loop (the initial support's, no failure is scheduled) must be stable; the run's check of both
     supports (:func:`~ntzcb_sil.run.scenario.preflight`) may fail for the other one, which a grade never enters:
     then ``controller.force`` is set (the nodes would refuse otherwise) and a note says why."""
     support = initial_support(cfg)
     name = "levitated" if support.left_amb else "ntzcb"
-    s = growth_rates(cfg.plant, support, cfg.pid, cfg.sim.delay_samples, cfg.plant.rotor.speed_rpm)
+    if external and law is None:  # a user's controller, no model of its law: nothing to check
+        return cfg, ""
+    s = growth_rates(cfg.plant, support, law or cfg.pid, cfg.sim.delay_samples, cfg.plant.rotor.speed_rpm)
     g = float(np.max(s.real))
     if g > GROWTH_TOL:
         rank = {"controller.rate_hz": 0, "sim.delay_samples": 1}  # then the gains, then the plant
@@ -185,6 +216,8 @@ def graded_loop_check(cfg: RunConfig, sets: dict[str, Any]) -> tuple[RunConfig, 
         raise ConfigError(key, value, f"makes the graded {name} loop at {cfg.pid.rate_hz:g} Hz with "
                           f"{cfg.sim.delay_samples} sample(s) delay unstable (largest growth rate {g:+.3g} 1/s): "
                           "an unstable loop has no sensitivity to measure (zone D)", "grade")
+    if external:  # our PID does not run: its preflight says nothing of this loop (run_graph skips it too)
+        return cfg, ""
     try:
         scen.preflight(cfg, changed=sets)
     except ConfigError as e:
@@ -198,9 +231,11 @@ def active_axes(cfg: RunConfig) -> list[str]:
     return list(AXES) if initial_support(cfg).left_amb else ["xs", "ys"]
 
 
-def auto_settle(cfg: RunConfig, f_min: float) -> float:
-    """9 time constants of the least damped closed-loop mode at or above f_min / 2 (linear model)."""
-    s = growth_rates(cfg.plant, initial_support(cfg), cfg.pid, cfg.sim.delay_samples, cfg.plant.rotor.speed_rpm)
+def auto_settle(cfg: RunConfig, f_min: float, law: Law | None = None) -> float:
+    """9 time constants of the least damped closed-loop mode at or above f_min / 2 (linear model; ``law``: the
+    controller's, default our PID)."""
+    s = growth_rates(cfg.plant, initial_support(cfg), law or cfg.pid, cfg.sim.delay_samples,
+                     cfg.plant.rotor.speed_rpm)
     band = s[(np.abs(s) >= math.pi * f_min) & (s.real < 0)]
     sigma = float(np.min(-band.real)) if len(band) else 1.0 / SETTLE_RANGE[1]
     return min(max(SETTLE_TIME_CONSTANTS / sigma, SETTLE_RANGE[0]), SETTLE_RANGE[1])
@@ -277,7 +312,7 @@ def brackets(f: np.ndarray, mag: np.ndarray, f_predicted: float) -> list[tuple[f
     ``|Gs|``, and between those of the predicted peak if it lies outside them (a peak narrower than the coarse
     spacing is missed by neither)."""
     out = [_neighbours(f, int(np.argmax(mag)))]
-    if not out[0][0] <= f_predicted <= out[0][1]:
+    if math.isfinite(f_predicted) and not out[0][0] <= f_predicted <= out[0][1]:
         out.append(_neighbours(f, int(np.argmin(np.abs(np.log(f / f_predicted))))))
     return out
 
@@ -321,19 +356,21 @@ def _sweep(cfg: RunConfig, axis: str, plan: np.ndarray, opts: GradeOptions, sett
 
 
 def grade_axis(cfg: RunConfig, axis: str, opts: GradeOptions, settle: float, runner: Runner, baseline: Baseline,
-               f_max: float, log: Callable[[str], None]) -> AxisResult:
+               f_max: float, log: Callable[[str], None], law: Law | None = None) -> AxisResult:
+    """One axis graded; ``law``: the controller's linear law for the prediction (None: no prediction)."""
     ch = AXES.index(axis)
     speed = cfg.plant.rotor.speed_rpm
     support = initial_support(cfg)
     plan = np.array(opts.frequencies or np.geomspace(opts.f_min, f_max, opts.points), dtype=float)
     band = (min(opts.f_min, float(plan.min())), max(f_max, float(plan.max())))  # the predicted peak's band
-    pk, f_pred = sens.predicted_peak(cfg.plant, support, cfg.pid, cfg.sim.delay_samples, speed, ch, *band)
+    pk, f_pred = (math.nan, math.nan) if law is None else \
+        sens.predicted_peak(cfg.plant, support, law, cfg.sim.delay_samples, speed, ch, *band)
     sweeps = [_sweep(cfg, axis, plan, opts, settle, runner, baseline, 1, log)]
     if not opts.frequencies:
         around = brackets(plan, np.abs(sweeps[0].gs), f_pred)
         sweeps += refine(cfg, axis, around[0], opts, settle, runner, baseline, 2, log)
-        if len(around) > 1:  # the predicted peak lies elsewhere: measured there, to its own width
-            width = sens.half_power_width(cfg.plant, support, cfg.pid, cfg.sim.delay_samples, speed, ch, f_pred, pk)
+        if len(around) > 1 and law is not None:  # the predicted peak lies elsewhere: measured there, to its width
+            width = sens.half_power_width(cfg.plant, support, law, cfg.sim.delay_samples, speed, ch, f_pred, pk)
             sweeps += refine(cfg, axis, around[1], opts, settle, runner, baseline, len(sweeps) + 1, log,
                              centre=f_pred, width=width)
     f_all = [e.frequency_hz for e in sweeps]
@@ -345,7 +382,8 @@ def grade_axis(cfg: RunConfig, axis: str, opts: GradeOptions, settle: float, run
     d = np.concatenate(d_all)
     order = np.argsort(f, kind="stable")
     f, g, d = f[order], g[order], d[order]
-    pred = sens.predicted(cfg.plant, support, cfg.pid, f, cfg.sim.delay_samples, speed, ch)
+    pred = np.full(len(f), complex(math.nan, math.nan)) if law is None else \
+        sens.predicted(cfg.plant, support, law, f, cfg.sim.delay_samples, speed, ch)
     return AxisResult(axis, f, g, d, pred, pk, f_pred, stages)
 
 
@@ -361,6 +399,7 @@ class GradeResult:
     wall_s: float
     baseline_samples: int
     note: str = ""  # why controller.force was set (graded_loop_check), if it was
+    law: Law | None = None  # the law of the prediction (our PID; a user's controller's model; None: none)
 
     def table(self) -> dict[str, dict[str, Any]]:
         return {a: r.summary() for a, r in self.axes.items()}
@@ -370,7 +409,21 @@ def grade(scenario: str, sets: dict[str, Any], opts: GradeOptions, out: Path,
           log: Callable[[str], None] = print) -> GradeResult:
     """Measure, predict and grade (see the module docstring); writes nothing (:func:`write` does)."""
     t0 = time.monotonic()
-    cfg, note = graded_loop_check(graded_config(scen.resolve(scen.load(scenario), sets)), sets)
+    external = bool(opts.controller)
+    if opts.model and not external:
+        raise ConfigError("--controller-model", opts.model, "is the model of a --controller's law: give --controller",
+                          "command line")
+    if external:  # a user's controller: the ros path, the excitation summed in the plant (it knows nothing of it)
+        if opts.in_process:
+            raise ConfigError("--in-process", True, "not with --controller (it runs as a process of its own)",
+                              "command line")
+        opts = replace(opts, path="ros", excite_at="plant")
+    cfg = graded_config(scen.resolve(scen.load(scenario), sets))
+    law: Law | None = (load_model(opts.model) if opts.model else None) if external else cfg.pid
+    if isinstance(law, DiscreteLaw) and law.rate_hz != cfg.pid.rate_hz:
+        raise ConfigError("--controller-model", opts.model, f"is a law at {law.rate_hz:g} Hz, the run samples at "
+                          f"controller.rate_hz = {cfg.pid.rate_hz:g} Hz", "command line")
+    cfg, note = graded_loop_check(cfg, sets, law, external)
     if note:
         log(note)
     axes = list(opts.axes) or active_axes(cfg)
@@ -382,21 +435,24 @@ def grade(scenario: str, sets: dict[str, Any], opts: GradeOptions, out: Path,
     if not opts.f_min < f_max < nyq:
         raise ConfigError("--f-max", f_max, f"must be above --f-min ({opts.f_min:g} Hz) and below the Nyquist "
                           f"frequency {nyq:g} Hz", "grade")
-    settle = opts.settle or auto_settle(cfg, opts.f_min)
+    settle = opts.settle or (auto_settle(cfg, opts.f_min, law) if law is not None else EXTERNAL_SETTLE)
     if opts.path == "ros" and (out / "bags").exists() and any((out / "bags").iterdir()):
         raise ConfigError("--out", str(out), "holds bags of an earlier grade already (bags are never overwritten)")
-    runner = batch_runner if opts.path == "batch" else ros_runner(out / "bags", opts.in_process, opts.timeout)
+    runner = batch_runner if opts.path == "batch" else ros_runner(out / "bags", opts.in_process, opts.timeout,
+                                                                  opts.controller)
     baseline = Baseline(cfg, runner)
     log(f"grade {scenario}: axes {', '.join(axes)}, {cfg.pid.rate_hz:g} Hz, delay {cfg.sim.delay_samples}, "
         f"{cfg.plant.rotor.speed_rpm:g} rpm, amplitude {opts.amplitude:g} m, settle {settle:.3f} s/step, "
-        f"path {opts.path}")
-    results = {a: grade_axis(cfg, a, opts, settle, runner, baseline, f_max, log) for a in axes}
+        f"path {opts.path}" + (f", controller {shlex.join(opts.controller)} (excitation summed in the plant; "
+                               f"{'prediction from ' + opts.model if law is not None else NO_MODEL})"
+                               if external else ""))
+    results = {a: grade_axis(cfg, a, opts, settle, runner, baseline, f_max, log, law) for a in axes}
     # vibration (ISO 14839-2): the unexcited run, after its start from rest
     y0 = baseline.get(max(len(baseline.y), round(cfg.sim.duration * cfg.pid.rate_hz)))
     k0 = math.ceil(VIBRATION_SETTLE * cfg.pid.rate_hz)
     vib = zones.vibration_grade(y0[k0:], cfg.flat)
     window = (k0 / cfg.pid.rate_hz, len(y0) / cfg.pid.rate_hz)
-    return GradeResult(scenario, cfg, opts, settle, results, vib, window, time.monotonic() - t0, len(y0), note)
+    return GradeResult(scenario, cfg, opts, settle, results, vib, window, time.monotonic() - t0, len(y0), note, law)
 
 
 # ------------------------------------------------------------------------------------------------ command
@@ -421,7 +477,14 @@ def options_of(args: argparse.Namespace) -> GradeOptions:
     return replace(GradeOptions(), path=args.path, amplitude=args.amplitude, f_min=args.f_min,
                    f_max=args.f_max or 0.0, points=args.points, settle=args.settle or 0.0,
                    frequencies=_floats(args.frequencies) if args.frequencies else (), axes=axes,
-                   in_process=args.in_process)
+                   in_process=args.in_process, model=str(getattr(args, "controller_model", None) or ""),
+                   controller=tuple(_controller_argv(args.controller)) if getattr(args, "controller", None) else ())
+
+
+def _controller_argv(command: str) -> list[str]:
+    from ntzcb_sil.run.external import controller_argv
+
+    return controller_argv(command)
 
 
 def cmd_grade(args: argparse.Namespace) -> int:
