@@ -62,8 +62,9 @@ EXECUTABLES = (("ntzcb_sim_node", "plant"), ("amb_controller_node", "controller"
 
 
 # Callbacks processed between two checks of the run loop (signals, end, dead peers): at most
-# SPIN_BATCH * 5 ms of latency for those checks.
+# SPIN_BATCH * 5 ms of latency for those checks (in-process realtime: SPIN_BATCH * REALTIME_DRAIN, 1 s).
 SPIN_BATCH = 50
+REALTIME_DRAIN = 0.02  # [wall s] in-process realtime: the intra-process bus drains this long per callback
 DISCOVERY_WAIT = SimParams().discovery_wait  # the default; a value the user set is kept
 
 
@@ -133,7 +134,9 @@ class _Run:
         self.cfg, self.flat, self.bag, self.in_process, self.stop = cfg, flat, bag, in_process, stop
         self.controller = list(controller) if controller is not None else None  # a user's argv, or ours
         # Free-running is for latency studies: it keeps the DDS path even in-process.
-        self.bus = IntraBus() if in_process and intra and cfg.sim.time_mode != "free" else None
+        # Realtime: the executor is served every REALTIME_DRAIN s between drains of the bus (ros/intra.py).
+        budget = REALTIME_DRAIN if cfg.sim.time_mode == "realtime" else None
+        self.bus = IntraBus(budget=budget) if in_process and intra and cfg.sim.time_mode != "free" else None
         self.result = RunResult(bag, {}, None)
         self.tmp: Path | None = None
         self.recorder: BagRecorder | None = None

@@ -8,10 +8,18 @@ timers keep being served in between. The bytes are the same as on the wire (``wi
 bit-identical to the DDS path. Nodes still publish on their DDS topics while anything outside the process
 subscribes (``ros2 topic echo``, another recorder): :meth:`IntraBus.external` tells them, refreshed twice a
 second.
+
+Each return to the executor between two drains costs ~70-170 µs here (EventsExecutor ``spin_once`` and the run
+loop): in a ``realtime`` run at 20 kHz that is a hole of one to three periods every ~120 periods (256
+messages), ~2 % of the periods released late. A bus with a ``budget`` [wall s] goes on draining past
+``batch`` messages until the budget is spent (checked every ``batch`` messages), so the executor is
+served every ``budget`` seconds instead (``ntzcb-sil run`` uses 20 ms in realtime mode: the watchdog and
+timers keep their 50-100 ms scales; the pacer's spin keeps the loop on time in between).
 """
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -20,8 +28,9 @@ from rclpy.node import Node
 
 
 class IntraBus:
-    def __init__(self, batch: int = 256) -> None:
+    def __init__(self, batch: int = 256, budget: float | None = None) -> None:
         self.batch = batch
+        self.budget = budget  # [wall s] drain on past ``batch`` messages for this long (None: one batch)
         self._subs: dict[str, list[Callable[[bytes], None]]] = {}
         self._queue: deque[tuple[str, bytes]] = deque()
         self._timer: Any = None
@@ -47,15 +56,19 @@ class IntraBus:
 
     def _drain(self) -> None:
         q, subs = self._queue, self._subs
-        for _ in range(self.batch):
-            if not q:
-                self._idle = True
-                self._timer.cancel()
+        end = None if self.budget is None else time.perf_counter() + self.budget
+        while True:
+            for _ in range(self.batch):
+                if not q:
+                    self._idle = True
+                    self._timer.cancel()
+                    return
+                topic, raw = q.popleft()
+                for cb in subs.get(topic, ()):
+                    cb(raw)
+                self.delivered += 1
+            if end is None or time.perf_counter() >= end:
                 return
-            topic, raw = q.popleft()
-            for cb in subs.get(topic, ()):
-                cb(raw)
-            self.delivered += 1
 
 
 class DdsMirror:
