@@ -194,3 +194,9 @@ def test_grade_with_a_user_controller_measures_what_the_batch_path_measures(tmp_
     s = ext.table()["xs"]
     assert s["predicted_peak"] is None and s["prediction"] == gr.NO_MODEL  # no model of its law was given
     assert math.isfinite(s["peak"])
+    from ntzcb_sil.studies.grade_output import write
+
+    write(ext, tmp_path / "ext", ["grade", "levitated", "--controller", OUR_CONTROLLER])
+    summary = (tmp_path / "ext" / "summary.md").read_text()
+    assert gr.NO_MODEL in summary and "the excitation summed in the plant" in summary
+    assert json.loads((tmp_path / "ext" / "settings.json").read_text())["excite_at"] == "plant"

@@ -13,7 +13,7 @@ from matplotlib.figure import Figure
 
 from ntzcb_sil.analysis import sensitivity as sens
 from ntzcb_sil.analysis import zones
-from ntzcb_sil.studies.grade import GradeResult
+from ntzcb_sil.studies.grade import NO_MODEL, GradeResult
 from ntzcb_sim_node.core.loop import initial_support
 
 ZONE_COLORS = {"A": "#d8f0d8", "B": "#f0f0c8", "C": "#f6e0c0", "D": "#f4cccc"}
@@ -22,9 +22,25 @@ ZONE_COLORS = {"A": "#d8f0d8", "B": "#f0f0c8", "C": "#f6e0c0", "D": "#f4cccc"}
 def _dense_prediction(res: GradeResult, channel: int, f_lo: float, f_hi: float) -> tuple[np.ndarray, np.ndarray]:
     f = np.geomspace(f_lo, f_hi, 1500)
     cfg = res.cfg
-    g = sens.predicted(cfg.plant, initial_support(cfg), cfg.pid, f, cfg.sim.delay_samples,
+    if res.law is None:  # a user's controller without a model of its law
+        return f, np.full(len(f), np.nan)
+    g = sens.predicted(cfg.plant, initial_support(cfg), res.law, f, cfg.sim.delay_samples,
                        cfg.plant.rotor.speed_rpm, channel)
     return f, np.abs(g)
+
+
+def _num(v: float | None, fmt: str) -> str:
+    """``v`` formatted, or ``-`` where there is no prediction (a user's controller without a model)."""
+    return "-" if v is None else format(v, fmt)
+
+
+def _law_text(res: GradeResult) -> str:
+    """What controlled the loop: our PID's gains, or a user's controller command."""
+    c, o = res.cfg, res.opts
+    if o.controller:
+        model = f"model {o.model}" if o.model else NO_MODEL
+        return f"controller {shlex.join(o.controller)} ({model})"
+    return f"kp {c.pid.kp:g}, kd {c.pid.kd:g} s"
 
 
 def plot(res: GradeResult, path: Path) -> None:
@@ -62,8 +78,7 @@ def plot(res: GradeResult, path: Path) -> None:
         ax.legend(fontsize=7, loc="upper left")
     cfg = res.cfg
     fig.suptitle(f"Input sensitivity (ISO 14839-3), {res.scenario}: {cfg.pid.rate_hz:g} Hz, delay "
-                 f"{cfg.sim.delay_samples}, {cfg.plant.rotor.speed_rpm:g} rpm, kp {cfg.pid.kp:g}, kd {cfg.pid.kd:g} s",
-                 fontsize=10)
+                 f"{cfg.sim.delay_samples}, {cfg.plant.rotor.speed_rpm:g} rpm, {_law_text(res)}", fontsize=10)
     fig.savefig(path, dpi=110)
 
 
@@ -73,7 +88,9 @@ def _settings(res: GradeResult, argv: list[str]) -> dict[str, Any]:
             "rate_hz": c.pid.rate_hz, "delay_samples": c.sim.delay_samples, "speed_rpm": c.plant.rotor.speed_rpm,
             "gains": {"kp": c.pid.kp, "ki": c.pid.ki, "kd": c.pid.kd, "tau_d": c.pid.tau_d},
             "amplitude_m": o.amplitude, "settle_s": res.settle, "cycles": o.cycles, "window_s": o.window,
-            "f_min_hz": o.f_min, "wall_s": res.wall_s, "baseline_samples": res.baseline_samples, "note": res.note}
+            "f_min_hz": o.f_min, "wall_s": res.wall_s, "baseline_samples": res.baseline_samples, "note": res.note,
+            "controller": shlex.join(o.controller) if o.controller else "ours", "excite_at": o.excite_at,
+            "controller_model": o.model or None}
 
 
 def write(res: GradeResult, out: Path, argv: list[str]) -> None:
@@ -100,8 +117,10 @@ def markdown(res: GradeResult, argv: list[str]) -> str:
     g = st["gains"]
     lines = [f"# Grade of {res.scenario}", "",
              f"`{st['command']}`  ", f"{st['rate_hz']:g} Hz, delay {st['delay_samples']} samples, "
-             f"{st['speed_rpm']:g} rpm, PID kp {g['kp']:g}, ki {g['ki']:g} 1/s, kd {g['kd']:g} s, tau_d "
-             f"{g['tau_d']:g} s; {res.opts.path} path, {res.wall_s:.0f} s", "",
+             f"{st['speed_rpm']:g} rpm, " + (f"{_law_text(res)}, the excitation summed in the plant"
+                                             if res.opts.controller else
+                                             f"PID kp {g['kp']:g}, ki {g['ki']:g} 1/s, kd {g['kd']:g} s, tau_d "
+                                             f"{g['tau_d']:g} s") + f"; {res.opts.path} path, {res.wall_s:.0f} s", "",
              *([res.note.removeprefix("note: ").capitalize(), ""] if res.note else []),
              "## Input sensitivity (ISO 14839-3)", "",
              f"Stepped sine of {st['amplitude_m'] * 1e6:g} µm on each axis's sensor input, the other loops closed; "
@@ -112,8 +131,11 @@ def markdown(res: GradeResult, argv: list[str]) -> str:
              " max deviation | points |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, s in res.table().items():
         lines.append(f"| {name} | {s['peak']:.3f} | {s['peak_db']:.1f} | {s['peak_frequency_hz']:.2f} | "
-                     f"**{s['zone']}** | {s['predicted_peak']:.3f} | {s['predicted_peak_frequency_hz']:.2f} | "
-                     f"{s['peak_relative_deviation']:.1e} | {s['max_relative_deviation']:.1e} | {s['points']} |")
+                     f"**{s['zone']}** | {_num(s['predicted_peak'], '.3f')} | "
+                     f"{_num(s['predicted_peak_frequency_hz'], '.2f')} | {_num(s['peak_relative_deviation'], '.1e')} | "
+                     f"{_num(s['max_relative_deviation'], '.1e')} | {s['points']} |")
+    if res.law is None:
+        lines += ["", f"Predicted: none ({NO_MODEL}; `--controller-model FILE` gives one)."]
     lines += ["", "Zone meaning: " + "; ".join(f"{z}: {m}" for z, m in zones.ZONE_MEANING.items()) + ".", "",
               "![sensitivity](sensitivity.png)", "", "## Vibration (ISO 14839-2)", "",
               f"Peak |displacement| at each sensor over {res.vibration_window[0]:g}-{res.vibration_window[1]:g} s "
@@ -130,8 +152,10 @@ def print_table(res: GradeResult) -> None:
     print("  axis  peak|Gs|    dB  at [Hz]  zone  predicted  at [Hz]  deviation")
     for name, s in res.table().items():
         print(f"  {name:4s} {s['peak']:9.4f} {s['peak_db']:5.1f} {s['peak_frequency_hz']:8.2f}  {s['zone']:4s} "
-              f"{s['predicted_peak']:10.4f} {s['predicted_peak_frequency_hz']:8.2f}  "
-              f"{s['peak_relative_deviation']:.1e}")
+              f"{_num(s['predicted_peak'], '10.4f'):>10s} {_num(s['predicted_peak_frequency_hz'], '8.2f'):>8s}  "
+              f"{_num(s['peak_relative_deviation'], '.1e')}")
+    if res.law is None:
+        print(f"  predicted: none ({NO_MODEL})")
     print("  vibration (ISO 14839-2): " + ", ".join(
         f"{ch} {v['peak_um']:.2f} µm / {v['cmin_um']:.0f} µm = {v['ratio']:.3f} ({v['zone']})"
         for ch, v in res.vibration.items()))
