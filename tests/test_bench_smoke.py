@@ -81,8 +81,9 @@ def _check_realtime(f: dict[str, Any], duration: float) -> None:
     assert f["steps"] == f["periods"] == n and f["stopped"] == "duration" and not f["problems"]
     assert 0 <= f["overruns"] <= n and f["overrun_pct"] == pytest.approx(100.0 * f["overruns"] / n)
     assert f["overrun_us"] == pytest.approx(1e6 / f["rate_hz"] / 10)
-    late, age = f["lateness_us"], f["command_age_us"]
+    late, age, beyond = f["lateness_us"], f["command_age_us"], f["late_from"]
     assert 0.0 <= late["p50"] <= late["p99"] <= late["max"]
+    assert beyond["0.1 dt"] >= f["overruns"] >= beyond["0.5 dt"] >= beyond["1 dt"] >= 0  # bins from dt/10 up
     assert 0.0 < age["p50"] <= age["p99"] <= age["max"]  # a command always comes after its sample
     # paced: never ahead of the wall clock
     assert 0.0 < f["real_time_factor"] <= 1.0 + 1e-9 and f["sim_time"] == pytest.approx(duration)

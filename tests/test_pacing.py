@@ -157,6 +157,22 @@ def test_quantiles_are_within_the_stated_error(scale: float) -> None:
     assert 0.0 < us["p50"] <= us["p99"] <= us["max"]
 
 
+def test_counts_from_a_lateness_at_bin_edges_are_exact() -> None:
+    h = DurationHistogram()
+    values = [0.0, 4.95e-6, 5.05e-6, 24.9e-6, 25.1e-6, 60e-6, 150e-6, 2e-3]
+    for v in values:
+        h.add(v)
+    for x in (5e-6, 25e-6, 50e-6, 100e-6):
+        assert h.count_from(x) == sum(v >= x for v in values), x
+    assert h.count_from(0.0) == len(values) and h.count_from(1.0) == 0
+    fake = FakeClock()
+    p = _pacer(fake, margin=0.0)
+    fake.work(1.6 * DT)  # period 1: 0.6 dt late
+    p.wait(1)
+    late_from = p.summary()["late_from"]
+    assert late_from == {"0.1 dt": 1, "0.5 dt": 1, "1 dt": 0} and p.overruns == 1
+
+
 def test_memory_is_bounded_and_huge_values_keep_an_exact_max() -> None:
     h = DurationHistogram()
     bins = len(h.counts)

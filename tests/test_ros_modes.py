@@ -80,6 +80,8 @@ def test_realtime_never_ahead_of_wall_clock_and_counts_overruns(ros_domain: int,
     assert late["max"] >= 1e6 * (0.02 - 2 * DT), late  # the period after the stall: released ~19 ms late
     assert age["max"] >= 1e6 * 0.02, age  # the command answering sample 50 came >= 20 ms after it
     assert late["p99"] > 1e6 * DT / 10  # 39+ of 200 periods were overruns
+    assert s["late_from"]["1 dt"] >= 38 and s["late_from"]["0.1 dt"] >= s["overruns"]  # ~40 periods behind
+    assert s["schedule_start_us"] >= 0.0
 
 
 def test_realtime_bag_is_complete_and_keeps_the_pacing_summary(ros_domain: int, tmp_path: Path) -> None:

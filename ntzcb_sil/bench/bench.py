@@ -113,12 +113,12 @@ EXAMPLE_CONTROLLER = ROOT / "examples" / "lead_pid" / "lead_pid_controller.py"
 
 def realtime_variants(controller: Sequence[str] | None = None) -> tuple[RealtimeVariant, ...]:
     """:data:`REALTIME`, plus ``controller`` (argv; default: the example controller if it exists) at 5 kHz
-    cross-process on ``retuned_pid``'s case (levitated, 10 krpm)."""
+    cross-process on ``levitated`` (10 krpm: ``retuned_pid``'s case; the example's own command)."""
     if controller is None and EXAMPLE_CONTROLLER.is_file():
         controller = [sys.executable, str(EXAMPLE_CONTROLLER)]
     if not controller:
         return REALTIME
-    return (*REALTIME, RealtimeVariant("cross_process_5kHz_controller", "retuned_pid", 5000.0, False,
+    return (*REALTIME, RealtimeVariant("cross_process_5kHz_controller", "levitated", 5000.0, False,
                                        controller=tuple(controller)))
 
 
@@ -142,7 +142,7 @@ def _realtime(v: RealtimeVariant, duration: float) -> dict[str, Any]:
             "sim_time": s["sim_time"], "steps": s["steps"], "real_time_factor": s["real_time_factor"],
             "periods": periods, "overruns": s["overruns"],
             "overrun_pct": 100.0 * s["overruns"] / periods if periods else 0.0, "overrun_us": s["overrun_us"],
-            "lateness_us": s["lateness_us"], "command_age_us": s.get("command_age_us"),
+            "lateness_us": s["lateness_us"], "late_from": s.get("late_from"), "command_age_us": s.get("command_age_us"),
             "load_average_1min": [load, os.getloadavg()[0]], "stopped": s.get("stopped"),
             "problems": res.problems}
 
@@ -259,7 +259,8 @@ def realtime_line(f: dict[str, Any]) -> str:
     late, age = f["lateness_us"], f.get("command_age_us") or {}
     text = (f"realtime {f['name']} ({f['scenario']}, {f['rate_hz']:.0f} Hz, controller {f['controller']}): "
             f"RTF {f['real_time_factor']:.3f}, overruns {f['overruns']} of {f['periods']} "
-            f"({f['overrun_pct']:.2f} %, > {f['overrun_us']:.0f} µs late), lateness p50/p99/max "
+            f"({f['overrun_pct']:.2f} %, > {f['overrun_us']:.0f} µs late; {(f.get('late_from') or {}).get('1 dt')} "
+            f"a period or more), lateness p50/p99/max "
             f"{late['p50']:.1f}/{late['p99']:.1f}/{late['max']:.1f} µs")
     if age:
         text += f", command age p50/p99 {age['p50']:.1f}/{age['p99']:.1f} µs"

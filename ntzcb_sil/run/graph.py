@@ -62,9 +62,10 @@ EXECUTABLES = (("ntzcb_sim_node", "plant"), ("amb_controller_node", "controller"
 
 
 # Callbacks processed between two checks of the run loop (signals, end, dead peers): at most
-# SPIN_BATCH * 5 ms of latency for those checks (in-process realtime: SPIN_BATCH * REALTIME_DRAIN, 1 s).
+# SPIN_BATCH * 5 ms of latency for those checks (in-process realtime: checked after every callback, the
+# drains of the bus taking REALTIME_DRAIN each).
 SPIN_BATCH = 50
-REALTIME_DRAIN = 0.02  # [wall s] in-process realtime: the intra-process bus drains this long per callback
+REALTIME_DRAIN = 0.1  # [wall s] in-process realtime: the intra-process bus drains this long per callback
 DISCOVERY_WAIT = SimParams().discovery_wait  # the default; a value the user set is kept
 
 
@@ -216,8 +217,9 @@ class _Run:
         executor, procs, result, recorder = self.executor, self.procs, self.result, self.recorder
         t0 = time.monotonic()
         done_at: float | None = None
+        batch = 1 if self.bus is not None and self.bus.budget else SPIN_BATCH
         while True:
-            for _ in range(SPIN_BATCH):  # checks below cost more than a callback: batch them
+            for _ in range(batch):  # checks below cost more than a callback: batch them
                 executor.spin_once(timeout_sec=0.005)
             if self.stop:
                 self._note_interrupt()
@@ -534,7 +536,9 @@ def pacing_line(s: dict[str, Any]) -> str:
     n, periods = int(s.get("overruns", 0)), int(s.get("periods", 0))
     share = 100.0 * n / periods if periods else 0.0
     text = (f"lateness p50/p99/max {late['p50']:.1f}/{late['p99']:.1f}/{late['max']:.1f} µs, overruns {n:,} of "
-            f"{periods:,} ({share:.2f} %; released > {s.get('overrun_us', 0):.0f} µs late)")
+            f"{periods:,} ({share:.2f} %; released > {s.get('overrun_us', 0):.0f} µs late")
+    whole = (s.get("late_from") or {}).get("1 dt")
+    text += f"; {whole:,} a period or more)" if whole is not None else ")"
     if age:
         text += f", command age p50/p99 {age['p50']:.1f}/{age['p99']:.1f} µs"
     return text

@@ -13,7 +13,10 @@ Time modes (``sim.time_mode``):
   over) and the run goes on holding the last command.
 * ``realtime``: lockstep, never ahead of the wall clock: sample k is released at ``t0 + k dt`` by a
   :class:`~ntzcb_sim_node.core.pacing.Pacer` (sleep to ``sim.spin_margin`` before the deadline, spin the
-  rest; a late sample goes at once). Reports the real-time factor, the lateness of each release (p50, p99,
+  rest; a late sample goes at once). ``t0`` is the release of sample 0, moved later by as much as the first
+  round trip (the loop's start-up: first messages, the controller's first call; 1-10 ms in-process here)
+  exceeds a period (``schedule_start_us`` in the summary), so that the start-up is not counted as lateness
+  of the periods after it. Reports the real-time factor, the lateness of each release (p50, p99,
   max [µs]), the overruns (released more than a tenth of a period late) and the command age (sample
   published to its command received, p50, p99, max [µs]).
 * ``free``: a wall-clock timer integrates one period per tick with the latest command held; reports period
@@ -53,6 +56,7 @@ from rosgraph_msgs.msg import Clock
 from msgs_config.msg import CoilCurrentCommand, ContactState, FailureEvent, PlantState, RecordBatch, RotorDisplacement
 from ntzcb_sim_node.core.config import PLANT_SCHEMA, PlantConfig, validate_plant
 from ntzcb_sim_node.core.faults import FailureSpec, check_failure
+from ntzcb_sim_node.core.kernel import O_AMB, O_FMAG, O_FX, O_PY, O_XA, O_YA
 from ntzcb_sim_node.core.loop import PlantLoop, Sample
 from ntzcb_sim_node.core.pacing import DurationHistogram, Pacer
 from ntzcb_sim_node.core.plant import warm_up
@@ -163,6 +167,7 @@ class PlantNode(Node):
         self._pacer = Pacer(self.dt, margin=self.cfg.sim.spin_margin) if self.mode == "realtime" else None
         self._command_age = DurationHistogram()
         self._t_sample = 0.0
+        self._t0_pacer = 0.0
         self._ages: list[int] = []
         self._start_timer = self.create_timer(0.01, self._try_start)
         self.graph = GraphWatch(self, {TOPIC_SENSORS: 1, TOPIC_COMMAND: 1})  # this plant, its controller
@@ -242,7 +247,7 @@ class PlantNode(Node):
         gc.freeze()  # set-up objects (nodes, numba, numpy) leave the collector: no long gen-2 pause mid-loop
         self._t0_run = time.monotonic()
         if self._pacer is not None:
-            self._pacer.start()  # sample 0's deadline: now (its clock is time.monotonic's here)
+            self._t0_pacer = self._pacer.start()  # sample 0's deadline: now (its clock is time.monotonic's here)
         self.get_logger().info(f"run starts: mode={self.mode} rate={self.rate:g} Hz duration={self.cfg.sim.duration} s")
         if self.mode == "free":
             self._last_tick = time.monotonic()
@@ -334,6 +339,8 @@ class PlantNode(Node):
         if events:
             self._publish_events(events)
         if self._pacer is not None:  # realtime: sample k goes out at t0 + k dt, not before
+            if self.loop.k == 1:  # the first round trip is the loop's start-up: the schedule starts after it
+                self._pacer.start(max(self._pacer.t0, self._pacer.clock() - self.dt))
             self._pacer.wait(self.loop.k)
 
     def _on_command(self, raw: bytes) -> None:
@@ -450,28 +457,26 @@ class PlantNode(Node):
     def _state_raw(self, ns: int, k: int) -> bytes:
         """The PlantState of sample ``k`` (stamp ``ns``), hand-packed (ros/wire.py: the bytes rclpy writes)."""
         p = self.loop.plant
-        out = p.outputs()
-        x = p.state
+        o = p.output_vector().tolist()  # kernel.O_* layout
+        x = p.state.tolist()
         sup = p.support
         conventional = self.cfg.plant.conventional
         if sup.left_amb:
             mode = PlantState.MODE_LEVITATED
         elif conventional:  # the left end on the conventional catcher bearing (no magnet to wait for)
             mode = PlantState.MODE_NTZCB
-        elif sup.magnet and float(x[12]) > 0.99:
+        elif sup.magnet and x[12] > 0.99:
             mode = PlantState.MODE_NTZCB
         elif sup.magnet:
             mode = PlantState.MODE_TRANSITION
         else:
             mode = PlantState.MODE_UNSUPPORTED
-        values: list[float] = x[0:8].tolist()  # q, q_dot
-        values += p.true_measurement().tolist()  # xb, yb, xs, ys
-        values += [float(out.xa), float(out.ya)]
-        values += [0.0] * 4 if conventional else x[8:12].tolist()  # xp1, xp2, vp1, vp2 (the race: /plant/contacts)
-        values += out.contact_fx.tolist() + out.contact_fy.tolist() + out.pen_x.tolist() + out.pen_y.tolist()
-        values.append(float(out.magnet_force[0]))
-        values += out.amb_force.tolist() + p.applied_command.tolist()
-        values.append(float(x[14]) * 60.0 / (2.0 * np.pi))  # speed_rpm
+        values = (x[0:8] + p.true_measurement().tolist()  # q, q_dot; xb, yb, xs, ys
+                  + o[O_XA:O_YA + 1]  # xa, ya
+                  + ([0.0] * 4 if conventional else x[8:12])  # xp1, xp2, vp1, vp2 (the race: /plant/contacts)
+                  + o[O_FX:O_PY + 4]  # contact forces x, y; penetrations x, y
+                  + [o[O_FMAG]] + o[O_AMB:O_AMB + 4]  # magnet force (MSP 1), AMB forces
+                  + p.applied_command.tolist() + [x[14] * 60.0 / (2.0 * np.pi)])  # currents, speed_rpm
         return self.wire.encode_state(ns, k, mode, sup.left_amb, sup.right_amb, sup.magnet, values)
 
     # ---------------------------------------------------------------- end
@@ -500,6 +505,8 @@ class PlantNode(Node):
             self.summary["overruns"] = int(np.sum(per > 1.5 * self.dt))
         if self._pacer is not None:  # realtime: lateness_us, overruns, periods, overrun_us; command_age_us
             self.summary.update(self._pacer.summary())
+            # how much later than sample 0's release the schedule t0 + k dt started (the first round trip)
+            self.summary["schedule_start_us"] = (self._pacer.t0 - self._t0_pacer) * 1e6
             self.summary["command_age_us"] = self._command_age.summary_us()
         if self._ages:
             ages = np.array(self._ages)

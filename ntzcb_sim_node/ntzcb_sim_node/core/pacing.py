@@ -82,6 +82,15 @@ class DurationHistogram:
                 return self.max if i == last else min(bin_upper(i), self.max)  # the last bin: unbounded above
         return self.max  # pragma: no cover - the counts sum to n
 
+    def count_from(self, x: float) -> int:
+        """Values in the bins from the one holding ``x`` [s] up: exact when ``x`` is a bin edge (multiples of
+        0.1 µs below 100 µs), else it also counts the values of ``x``'s bin below ``x``."""
+        if x <= 0.0:
+            return self.n
+        i = (min(int(x * _INV_BIN + 1e-9), N_LINEAR - 1) if x < LINEAR_TOP else
+             min(N_LINEAR + int(math.log(x / LINEAR_TOP) / _LOG_RATIO + 1e-9), N_LINEAR + N_LOG - 1))
+        return sum(self.counts[i:])
+
     def summary_us(self) -> dict[str, float]:
         """``{p50, p99, max}`` [µs]."""
         return {"p50": self.quantile(0.5) * 1e6, "p99": self.quantile(0.99) * 1e6, "max": self.max * 1e6}
@@ -137,6 +146,8 @@ class Pacer:
         return self.lateness.n
 
     def summary(self) -> dict[str, object]:
-        """What a run reports: ``lateness_us`` {p50, p99, max}, ``overruns``, ``periods``, ``overrun_us``."""
+        """What a run reports: ``lateness_us`` {p50, p99, max}, ``overruns``, ``periods``, ``overrun_us``, and
+        ``late_from`` {"0.1 dt", "0.5 dt", "1 dt"}: periods released that late or later (to one bin)."""
+        late_from = {f"{f:g} dt": self.lateness.count_from(f * self.dt) for f in (0.1, 0.5, 1.0)}
         return {"lateness_us": self.lateness.summary_us(), "overruns": self.overruns, "periods": self.periods,
-                "overrun_us": self.overrun * 1e6}
+                "overrun_us": self.overrun * 1e6, "late_from": late_from}

@@ -364,6 +364,14 @@ class PlantSim:
             fxb=float(o[K.O_FXB]), fyb=float(o[K.O_FYB]), xa=float(o[K.O_XA]), ya=float(o[K.O_YA]),
         )
 
+    def output_vector(self) -> np.ndarray:
+        """Every output at t_k in one array (layout ``kernel.O_*``, what :meth:`outputs` unpacks), a copy: one
+        kernel call and no per-field arrays (the plant node's /plant/state, every ``sim.state_decimation``
+        samples)."""
+        o = self._out
+        K.eval_outputs(self._x, self._cmd, int(self._iw[K.IW_MASK]), self._p, o)
+        return o.copy()
+
     def derivative(self, u: np.ndarray | None = None) -> np.ndarray:
         """dx/dt of the current state for the (saturated) currents ``u`` (default: the last applied ones)."""
         us = np.zeros(N_COMMAND)

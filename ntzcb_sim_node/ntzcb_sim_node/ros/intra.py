@@ -13,8 +13,9 @@ Each return to the executor between two drains costs ~70-170 µs here (EventsExe
 loop): in a ``realtime`` run at 20 kHz that is a hole of one to three periods every ~120 periods (256
 messages), ~2 % of the periods released late. A bus with a ``budget`` [wall s] goes on draining past
 ``batch`` messages until the budget is spent (checked every ``batch`` messages), so the executor is
-served every ``budget`` seconds instead (``ntzcb-sil run`` uses 20 ms in realtime mode: the watchdog and
-timers keep their 50-100 ms scales; the pacer's spin keeps the loop on time in between).
+served every ``budget`` seconds instead (``ntzcb-sil run`` uses 0.1 s in realtime mode, measured against
+20 ms and one batch: 3.5 % of the periods late against 6.6 % and 6.7 %, medians of 3; the timers due in
+between, the watchdog's 50 ms, the graph checks' 0.25 s, run late by up to that much).
 """
 
 from __future__ import annotations
