@@ -14,11 +14,17 @@ average is printed with each run (the figures move with the machine's load: anot
 preempts the spin for milliseconds, and every period of such a hole is late).
 
     .venv/bin/python benchmarks/realtime_ab.py --scenario paper_ntzcb --pairs 3
+    .venv/bin/python benchmarks/realtime_ab.py --noise   # the machine's own interruptions of a bare spin
+
+``--noise`` spins on ``time.perf_counter`` for a second, nothing else, and counts the interruptions
+longer than 3 µs (their number, median and p90 length, spacing): what no pacing can hide, the floor under
+the overruns of a loop whose slack per period is shorter than them.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import random
@@ -64,6 +70,27 @@ def run(variant: str, scenario: str, duration: float, sets: dict[str, Any]) -> d
             "load_average_1min": [load, os.getloadavg()[0]], "problems": res.problems}
 
 
+def noise(seconds: float = 1.0, floor: float = 3e-6) -> dict[str, Any]:
+    """Interruptions of a bare spin loop longer than ``floor`` [s] over ``seconds`` of wall time."""
+    pc = time.perf_counter
+    gaps: list[tuple[float, float]] = []
+    last = pc()
+    end = last + seconds
+    while last < end:
+        now = pc()
+        if now - last > floor:
+            gaps.append((now, now - last))
+        last = now
+    lengths = sorted(g for _, g in gaps)
+    spacing = sorted(b[0] - a[0] for a, b in itertools.pairwise(gaps))
+
+    def q(v: list[float], p: float) -> float:
+        return v[min(len(v) - 1, int(p * len(v)))] * 1e6 if v else 0.0
+    return {"interruptions_per_s": len(gaps) / seconds, "median_us": q(lengths, 0.5), "p90_us": q(lengths, 0.9),
+            "max_us": q(lengths, 1.0), "lost_fraction": sum(lengths) / seconds, "spacing_median_us": q(spacing, 0.5),
+            "load_average_1min": os.getloadavg()[0]}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scenario", default="paper_ntzcb")
@@ -72,7 +99,11 @@ def main() -> None:
     ap.add_argument("--variants", default="spin,spin_batch,sleep")
     ap.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE (JSON value)")
     ap.add_argument("--out", default=None, help="JSON file for the runs")
+    ap.add_argument("--noise", action="store_true", help="only the bare spin loop's interruptions (see above)")
     args = ap.parse_args()
+    if args.noise:
+        print(json.dumps(noise(), indent=1))
+        return
     sets: dict[str, Any] = {"rotor.speed_rpm": 30000.0} if args.scenario == "paper_ntzcb" else {}
     for kv in args.sets:
         k, v = kv.split("=", 1)
