@@ -72,7 +72,9 @@ class GraphWatch:
     def check(self) -> list[str]:
         found: list[str] = []
         for topic, expected in self.publishers.items():
-            infos = self.node.get_publishers_info_by_topic(topic)
+            # the count first (~8 µs against ~40 µs for the endpoint infos: a realtime loop feels every check)
+            infos = (self.node.get_publishers_info_by_topic(topic) if self.node.count_publishers(topic) > expected
+                     else ())
             if len(infos) > expected:
                 names = tuple(sorted(_name(i.node_namespace, i.node_name) for i in infos))
                 found += self._new(topic, names, f"{topic} has {len(infos)} publishers ({', '.join(names)}); "
