@@ -102,8 +102,8 @@
       record_tap: false
       run_id: ''
       spin_down_after_failure: false
-      start_timeout: 30.0
       spin_margin: 0.0005
+      start_timeout: 30.0
       state_decimation: 20
       substeps: 0
       tap_batch: 2000

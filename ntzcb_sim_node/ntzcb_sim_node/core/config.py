@@ -102,11 +102,11 @@ class SimParams:
     discovery_wait: float = 1.0
     min_subscribers: int = 1  # lockstep: sensor subscribers (controller, recorder, ...) to wait for at start
     spin_down_after_failure: bool = False  # apply rotor.spin_down_rate after a left-AMB failure
-    record_tap: bool = False  # publish the loop messages in batches on /plant/tap for a recorder (tap.py)
-    tap_batch: int = 2000  # samples per /plant/tap batch (also sent at the end of the run, and 10x a second)
     # realtime: sleep only to this long before a period's deadline, then spin (busy-wait) to it
     # (core/pacing.py: time.sleep overshoots by ~65-100 µs here, p99 up to ~390 µs) [wall s]
     spin_margin: float = 0.5e-3
+    record_tap: bool = False  # publish the loop messages in batches on /plant/tap for a recorder (tap.py)
+    tap_batch: int = 2000  # samples per /plant/tap batch (also sent at the end of the run, and 10x a second)
     # The run's identity, carried in header.frame_id of every loop message and event: a node takes only the
     # messages of its own run (ntzcb_sim_node/ros/foreign.py). "" for nodes started by hand; ntzcb-sil run
     # draws a random one per run.
@@ -128,9 +128,9 @@ class SimParams:
         in_range("sim.discovery_wait", self.discovery_wait, 0.0, 60.0)
         _int_range("sim.min_subscribers", self.min_subscribers, 0, 64)
         _int_range("sim.tap_batch", self.tap_batch, 1, 100000)
+        in_range("sim.spin_margin", self.spin_margin, 0.0, 1.0)
         if not isinstance(self.run_id, str) or not RUN_ID.fullmatch(self.run_id):
             raise ParameterError("sim.run_id", self.run_id, "'' or 1 to 32 letters, digits, '-' or '_'")
-        in_range("sim.spin_margin", self.spin_margin, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -232,10 +232,10 @@ DESCRIPTIONS: dict[str, str] = {
                           "first [wall s]",
     "sim.min_subscribers": "lockstep: sensor subscribers to wait for before the first sample",
     "sim.spin_down_after_failure": "apply rotor.spin_down_rate after a left-AMB failure",
-    "sim.record_tap": "publish the loop messages in batches on /plant/tap for a recorder",
-    "sim.tap_batch": "samples per /plant/tap batch",
     "sim.spin_margin": "realtime: sleep to this long before each period's deadline, spin the rest (0 = always "
                        "spin) [wall s]",
+    "sim.record_tap": "publish the loop messages in batches on /plant/tap for a recorder",
+    "sim.tap_batch": "samples per /plant/tap batch",
     "sim.run_id": "identity of the run in header.frame_id of its messages; others' messages are ignored",
     "failure.time": "simulation time of the scenario failure (< 0: none) [s]",
     "failure.kind": "kind of the scenario failure",
