@@ -175,7 +175,7 @@ MUTANTS: list[Mutant] = [
     M("plant-realtime-unpaced", PLANT_NODE, "            self._pacer.wait(self.loop.k)\n",
       "            pass\n", T_PLANT_NODE),
     M("plant-realtime-overruns-uncounted", PACING, "            self.overruns += 1\n",
-      "            pass\n", T_PLANT_NODE + ("tests/test_pacing.py",)),
+      "            pass\n", (*T_PLANT_NODE, "tests/test_pacing.py")),
     M("plant-free-overruns-uncounted", PLANT_NODE, 'self.summary["overruns"] = int(np.sum(per > 1.5 * self.dt))',
       'self.summary["overruns"] = 0', T_PLANT_NODE),
     M("plant-jitter-max-is-p99", PLANT_NODE, '"max": float(np.max(np.abs(per - self.dt)) * 1e6),',
