@@ -4,7 +4,7 @@ Variants, each an in-process ``realtime`` run without a bag (``run_graph``; the 
 injector composed in this process):
 
 * ``spin``: the plant as it is (core/pacing.py: sleep to ``sim.spin_margin`` before the deadline, spin the
-  rest; the intra-process bus drains 20 ms per executor callback);
+  rest; the intra-process bus drains ``graph.REALTIME_DRAIN`` (0.25 s) per executor callback);
 * ``spin_batch``: the same with the bus's old drain (one batch of 256 messages per callback);
 * ``sleep``: the rule before the pacer (``time.sleep`` to the deadline, no spin), and the old drain.
 

@@ -65,7 +65,7 @@ EXECUTABLES = (("ntzcb_sim_node", "plant"), ("amb_controller_node", "controller"
 # SPIN_BATCH * 5 ms of latency for those checks (in-process realtime: checked after every callback, the
 # drains of the bus taking REALTIME_DRAIN each).
 SPIN_BATCH = 50
-REALTIME_DRAIN = 0.1  # [wall s] in-process realtime: the intra-process bus drains this long per callback
+REALTIME_DRAIN = 0.25  # [wall s] in-process realtime: the intra-process bus drains this long per callback
 DISCOVERY_WAIT = SimParams().discovery_wait  # the default; a value the user set is kept
 
 

@@ -13,9 +13,10 @@ Each return to the executor between two drains costs ~70-170 µs here (EventsExe
 loop): in a ``realtime`` run at 20 kHz that is a hole of one to three periods every ~120 periods (256
 messages), ~2 % of the periods released late. A bus with a ``budget`` [wall s] goes on draining past
 ``batch`` messages until the budget is spent (checked every ``batch`` messages), so the executor is
-served every ``budget`` seconds instead (``ntzcb-sil run`` uses 0.1 s in realtime mode, measured against
-20 ms and one batch: 3.5 % of the periods late against 6.6 % and 6.7 %, medians of 3; the timers due in
-between, the watchdog's 50 ms, the graph checks' 0.25 s, run late by up to that much).
+served every ``budget`` seconds instead (``ntzcb-sil run`` uses 0.25 s in realtime mode: 4.1 % of the
+periods late against 7.5 % with 0.1 s, medians of 6 alternated runs; 0.1 s had given 3.5 % against 6.6 %
+with 20 ms and 6.7 % with one batch, medians of 3; the timers due in between, the watchdog's 50 ms, the
+graph checks' 0.25 s, a service call, run late by up to that much).
 """
 
 from __future__ import annotations
