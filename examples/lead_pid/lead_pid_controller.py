@@ -28,6 +28,7 @@ from pathlib import Path
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -120,11 +121,18 @@ def main(argv: list[str] | None = None) -> int:
     left = os.environ.get("NTZCB_INITIAL_SUPPORT", "levitated") == "levitated"
     rclpy.init(args=sys.argv if argv is None else argv)
     node = LeadPidController(law, os.environ.get("NTZCB_RUN_ID", ""), rate, left)
+    # rclpy's EventsExecutor: a sample's round trip costs about half of what the default executor's does (one
+    # wait set rebuilt per callback); spun in slices so that SIGINT/SIGTERM (rclpy's handlers shut the context
+    # down) end the loop.
+    executor = EventsExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT/SIGTERM: a clean stop
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
