@@ -3,7 +3,9 @@ budget (in-process realtime runs), on past the batch until the budget is spent; 
 
 from __future__ import annotations
 
-from ntzcb_sim_node.ros.intra import IntraBus
+from typing import Any
+
+from ntzcb_sim_node.ros.intra import MIRROR_PERIOD, DdsMirror, IntraBus
 
 
 class _Timer:
@@ -59,3 +61,48 @@ def test_a_spent_budget_ends_the_drain_after_the_batch() -> None:
     got = _chain(bus, 100)
     bus._drain()
     assert got == list(range(16)) and bus._timer.armed
+
+
+class _Node:
+    """Stands in for an rclpy node: records the timers created on it."""
+
+    def __init__(self) -> None:
+        self.timers: list[tuple[float, Any]] = []
+
+    def create_timer(self, period: float, callback: Any) -> None:
+        self.timers.append((period, callback))
+
+
+class _Publisher:
+    def __init__(self, subscribers: int) -> None:
+        self.subscribers = subscribers
+        self.sent: list[bytes] = []
+
+    def get_subscription_count(self) -> int:
+        return self.subscribers
+
+    def publish(self, raw: bytes) -> None:
+        self.sent.append(raw)
+
+
+def test_the_mirrors_of_a_node_share_one_timer_and_publish_only_to_outside_subscribers() -> None:
+    """rclpy's EventsExecutor warns from 8 timers on a node's clock (the plant had 4 mirrors of its own): all
+    the mirrors of a node are refreshed by one timer; a mirror publishes only while a subscriber outside the
+    process (more than the local ones) exists."""
+    node, other = _Node(), _Node()
+    pubs = [_Publisher(0), _Publisher(1), _Publisher(2)]
+    mirrors = [DdsMirror(node, pubs[0]), DdsMirror(node, pubs[1]), DdsMirror(node, pubs[2], local_subscribers=2)]
+    DdsMirror(other, _Publisher(1))
+    assert len(node.timers) == 1 and len(other.timers) == 1 and node.timers[0][0] == MIRROR_PERIOD
+    for m in mirrors:
+        m.publish(b"x")
+    assert [p.sent for p in pubs] == [[], [], []]  # not yet refreshed: nothing goes to DDS
+    node.timers[0][1]()
+    assert [m.live for m in mirrors] == [False, True, False]
+    for m in mirrors:
+        m.publish(b"y")
+    assert [p.sent for p in pubs] == [[], [b"y"], []]
+    pubs[0].subscribers = 1  # an outside subscriber appears (ros2 topic echo)
+    node.timers[0][1]()
+    mirrors[0].publish(b"z")
+    assert pubs[0].sent == [b"z"]

@@ -73,14 +73,31 @@ class IntraBus:
                 return
 
 
+MIRROR_PERIOD = 0.5  # [s] how often the mirrors of a node look for subscribers outside the process
+
+
 class DdsMirror:
-    """Publishes to DDS only while subscribers outside the process exist (checked every 0.5 s)."""
+    """Publishes to DDS only while subscribers outside the process exist (checked every ``MIRROR_PERIOD``).
+
+    The mirrors of one node share one timer: rclpy's EventsExecutor warns ("the number of timers associated
+    with this clock is large") from 8 timers on a node's clock, which the plant's four mirrors used to pass,
+    and each timer callback is one more turn of the executor in a realtime run."""
 
     def __init__(self, node: Node, publisher: Any, local_subscribers: int = 0) -> None:
         self.publisher = publisher
         self.local = local_subscribers
         self.live = False
-        node.create_timer(0.5, self._refresh)
+        group: list[DdsMirror] | None = getattr(node, "_ntzcb_dds_mirrors", None)
+        if group is None:
+            group = []
+            node._ntzcb_dds_mirrors = group  # type: ignore[attr-defined]
+            members = group
+
+            def refresh() -> None:
+                for m in members:
+                    m._refresh()
+            node.create_timer(MIRROR_PERIOD, refresh)
+        group.append(self)
 
     def _refresh(self) -> None:
         self.live = self.publisher.get_subscription_count() > self.local
