@@ -410,6 +410,29 @@ WATCH_LAWS = WATCH_FAST - 1  # the bits of the closed laws
 
 
 @njit(cache=True, inline="always")
+def _edges(x: np.ndarray, p: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """The NTZCB's contact coordinates at the journal b (the geometry of :func:`.contacts.edge_contacts`):
+    ``(yb, vyb, xi1, xi2, d1, d2)``: the journal's vertical displacement [m] and velocity [m/s], each MSP's
+    approach ``xi_i`` (MSP position minus the journal's, less the initial gap ``db0``) [m] and its rate [m/s]."""
+    lb = p[P_LB]
+    xb = x[0] - lb * x[3]
+    vxb = x[4] - lb * x[7]
+    db0 = p[P_DB0]
+    return (x[1] + lb * x[2], x[5] + lb * x[6], x[8] - xb - db0, x[9] + xb - db0, x[10] - vxb, x[11] + vxb)
+
+
+@njit(cache=True, inline="always")
+def _wedge(xi1: float, d1: float, xi2: float, d2: float, cta: float) -> tuple[float, float, float, float]:
+    """The "paper" model's sideways shift of each MSP's y laws while its x contact is open (``xi < 0``):
+    ``cot(alpha) xi_i`` [m] and its rate ``cot(alpha) d_i`` [m/s] (docs/physics.md §7), 0 while closed."""
+    r1 = cta * xi1 if xi1 < 0.0 else 0.0
+    g1 = cta * d1 if xi1 < 0.0 else 0.0
+    r2 = cta * xi2 if xi2 < 0.0 else 0.0
+    g2 = cta * d2 if xi2 < 0.0 else 0.0
+    return r1, g1, r2, g2
+
+
+@njit(cache=True, inline="always")
 def _watch_law(pen: float, rate: float, horizon: float, bit: int, pat: int, near: bool) -> tuple[int, bool]:
     """Pattern bit of one contact law (set: closed, pen > 0, and moving at >= EVENT_SPEED; WATCH_FAST: moving at
     that speed) and whether it is in an impact: closed and moving at that speed, or open and closing within
@@ -428,21 +451,12 @@ def contact_watch(x: np.ndarray, p: np.ndarray, horizon: float) -> tuple[int, bo
     with its penetration changing, or open and closing within ``horizon`` [s] at the present rate, counting only
     laws whose penetration rate is at least EVENT_SPEED (the same geometry as :func:`.contacts.edge_contacts`;
     docs/physics.md §7)."""
-    lb = p[P_LB]
-    xb = x[0] - lb * x[3]
-    yb = x[1] + lb * x[2]
-    vxb = x[4] - lb * x[7]
-    vyb = x[5] + lb * x[6]
     pat = 0
     near = False
     if p[P_CATCHER] != 0.0:
         c = _race(x, p)
         return _watch_law(c[5], c[6], horizon, 1, pat, near)
-    db0 = p[P_DB0]
-    xi1 = x[8] - xb - db0
-    xi2 = x[9] + xb - db0
-    d1 = x[10] - vxb
-    d2 = x[11] + vxb
+    yb, vyb, xi1, xi2, d1, d2 = _edges(x, p)
     model = int(p[P_MODEL])
     if model == ANGLED:
         ca = p[P_COS]
@@ -459,11 +473,7 @@ def contact_watch(x: np.ndarray, p: np.ndarray, horizon: float) -> tuple[int, bo
             pat, near = _watch_law(yb, vyb, horizon, 4, pat, near)
             pat, near = _watch_law(-yb, -vyb, horizon, 8, pat, near)
         return pat, near
-    cta = p[P_COT]
-    r1 = cta * xi1 if xi1 < 0.0 else 0.0
-    g1 = cta * d1 if xi1 < 0.0 else 0.0
-    r2 = cta * xi2 if xi2 < 0.0 else 0.0
-    g2 = cta * d2 if xi2 < 0.0 else 0.0
+    r1, g1, r2, g2 = _wedge(xi1, d1, xi2, d2, p[P_COT])
     pat, near = _watch_law(yb + r1, vyb + g1, horizon, 4, pat, near)
     pat, near = _watch_law(-yb + r1, -vyb + g1, horizon, 8, pat, near)
     pat, near = _watch_law(yb + r2, vyb + g2, horizon, 16, pat, near)
@@ -520,21 +530,12 @@ def _law_power(pen: float, rate: float, kc: float, k15: float) -> float:
 def contact_power(x: np.ndarray, p: np.ndarray) -> float:
     """Power [W] dissipated in the contacts at ``x``: contact damping of every law, plus the friction power
     ``−Ft · v_s`` of the conventional bearing (the rail's losses are not contact losses)."""
-    lb = p[P_LB]
     if p[P_CATCHER] != 0.0:
         _fx, _fy, fn, ft, fe, _d, dd, vs = _race(x, p)
         return (fn - fe) * dd - ft * vs
-    xb = x[0] - lb * x[3]
-    yb = x[1] + lb * x[2]
-    vxb = x[4] - lb * x[7]
-    vyb = x[5] + lb * x[6]
-    db0 = p[P_DB0]
+    yb, vyb, xi1, xi2, d1, d2 = _edges(x, p)
     kc = p[P_KC]
     k15 = p[P_K15]
-    xi1 = x[8] - xb - db0
-    xi2 = x[9] + xb - db0
-    d1 = x[10] - vxb
-    d2 = x[11] + vxb
     model = int(p[P_MODEL])
     if model == ANGLED:
         ca = p[P_COS]
@@ -547,11 +548,7 @@ def contact_power(x: np.ndarray, p: np.ndarray) -> float:
     if model == PAPER_STRICT:
         n_on = (1.0 if xi1 > 0.0 else 0.0) + (1.0 if xi2 > 0.0 else 0.0)
         return out + n_on * (_law_power(yb, vyb, kc, k15) + _law_power(-yb, -vyb, kc, k15))
-    cta = p[P_COT]
-    r1 = cta * xi1 if xi1 < 0.0 else 0.0
-    g1 = cta * d1 if xi1 < 0.0 else 0.0
-    r2 = cta * xi2 if xi2 < 0.0 else 0.0
-    g2 = cta * d2 if xi2 < 0.0 else 0.0
+    r1, g1, r2, g2 = _wedge(xi1, d1, xi2, d2, p[P_COT])
     return (out + _law_power(yb + r1, vyb + g1, kc, k15) + _law_power(-yb + r1, -vyb + g1, kc, k15)
             + _law_power(yb + r2, vyb + g2, kc, k15) + _law_power(-yb + r2, -vyb + g2, kc, k15))
 
