@@ -22,7 +22,9 @@ def _soak() -> ModuleType:
 
 @pytest.mark.timeout(180)
 def test_soak_smoke_zero_loss_every_event_and_flat_memory(ros_domain: int, tmp_path: Path) -> None:
-    out = _soak().run_soak(sim_seconds=0.5, period=0.1, keep_bag=tmp_path / "bag")
+    # RSS every 20 ms: the run's wall time is 0.2-1 s (the loop at 0.5-2.5x real time), so >= 3 samples fall in it
+    # however fast the machine runs it (at 0.1 s a 0.44 s run had only 2)
+    out = _soak().run_soak(sim_seconds=0.5, period=0.02, keep_bag=tmp_path / "bag")
     assert out["ok"], out["run_problems"]
     assert out["steps"] == 10000 and out["stopped"] == "duration"
     assert out["lost_total"] == 0 and set(out["lost_messages"].values()) == {0}
