@@ -64,3 +64,43 @@ def test_a_controller_that_never_announces_itself_fails_the_handshake(tmp_path: 
         assert rows[("lockstep", run)]["result"] == "PASS"  # it answers every sample: only the handshake is wrong
     # its law (zero control current) lets the rotor fall: the physics check says so
     assert "touched down" in rows[("holds the rotor", "levitated")]["detail"]
+
+
+def test_nan_currents_and_another_runs_frame_id_fail_lockstep_with_the_reason(tmp_path: Path, ros_domain: int) -> None:
+    """Garbage answers (contract §7): NaN currents are never integrated (the plant holds the last valid command);
+    commands with another ``header.frame_id`` are another run's, never integrated; lockstep names each, and the
+    rotor, left without control, touches down (the physics check says so)."""
+    for fault, reason in (("nan", "commands with non-finite or absurd currents (the plant held the last valid one)"),
+                          ("foreign_frame", "ignored as another run's: the commands' header.frame_id must be "
+                                            "sim.run_id (NTZCB_RUN_ID, here ")):
+        out = tmp_path / fault
+        assert main(["conformance", f"{BROKEN} --fault {fault}", "--out", str(out), "--set", "sim.start_timeout=60",
+                     "--set", "sim.command_timeout=0.5"]) == 1
+        rows = _rows(out)
+        for run in ("levitated", "amb_failure"):
+            assert rows[("joins", run)]["result"] == "PASS"  # the handshake is right: only the answers are wrong
+            lock = rows[("lockstep", run)]
+            assert lock["result"] == "FAIL" and reason in lock["detail"], lock
+            down = rows[("clean shutdown on SIGTERM", run)]
+            assert down["result"] == "PASS", down
+        assert "touched down" in rows[("holds the rotor", "levitated")]["detail"]
+        n = int(rows[("lockstep", "levitated")]["detail"].split()[0].replace(",", ""))
+        assert n >= 1  # counted, not just noticed
+
+
+def test_the_contracts_skeleton_joins_answers_in_lockstep_and_stops_cleanly(tmp_path: Path, ros_domain: int) -> None:
+    """The rclpy skeleton of docs/controller-contract.md §9, as printed there: it keeps the contract (joins,
+    lockstep, no stale command, exit 0 on SIGTERM); its zero-current law does not hold the rotor."""
+    doc = (Path(__file__).parents[1] / "docs" / "controller-contract.md").read_text()
+    section = doc[doc.index("## 9. A minimal rclpy controller"):]
+    code = section[section.index("```python") + len("```python\n"):]
+    script = tmp_path / "skeleton.py"
+    script.write_text(code[:code.index("```")])
+    assert main(["conformance", f"{sys.executable} {script}", "--out", str(tmp_path / "out"),
+                 "--set", "sim.start_timeout=60"]) == 1
+    rows = _rows(tmp_path / "out")
+    for run in ("levitated", "amb_failure"):
+        for check in ("joins", "lockstep", "no stale commands", "clean shutdown on SIGTERM"):
+            assert rows[(check, run)]["result"] == "PASS", rows[(check, run)]
+    assert rows[("holds the rotor", "levitated")]["result"] == "FAIL"
+    assert "touched down" in rows[("holds the rotor", "levitated")]["detail"]

@@ -23,14 +23,16 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from msgs_config.msg import CoilCurrentCommand, FailureEvent, RotorDisplacement
 
@@ -119,18 +121,20 @@ def main(argv: list[str] | None = None) -> int:
               f"law of {opts.law} was designed for (--set controller.rate_hz={law.rate_hz:g})", file=sys.stderr)
         return 2
     left = os.environ.get("NTZCB_INITIAL_SUPPORT", "levitated") == "levitated"
-    rclpy.init(args=sys.argv if argv is None else argv)
+    # SIGTERM/SIGINT end the loop between two callbacks (rclpy's own handlers would shut the context down under
+    # a callback that is publishing: "publisher's context is invalid", exit code 1)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=sys.argv if argv is None else argv, signal_handler_options=SignalHandlerOptions.NO)
     node = LeadPidController(law, os.environ.get("NTZCB_RUN_ID", ""), rate, left)
     # rclpy's EventsExecutor: a sample's round trip costs about half of what the default executor's does (one
-    # wait set rebuilt per callback); spun in slices so that SIGINT/SIGTERM (rclpy's handlers shut the context
-    # down) end the loop.
+    # wait set rebuilt per callback); spun in slices so that the signal flag is looked at.
     executor = EventsExecutor()
     executor.add_node(node)
     try:
-        while rclpy.ok():
+        while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # SIGINT/SIGTERM: a clean stop
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -163,7 +163,7 @@ def lockstep(ev: Evidence) -> Row:
         return Row("lockstep", False, f"{what}: {_n(stale, 'command')} ignored as stale{dead}; the contract requires "
                    "one command per sample with seq = the sample's seq", ev.name)
     if problems.get("foreign_message"):
-        return Row("lockstep", False, f"{problems['foreign_message']:,} messages ignored as another run's: the "
+        return Row("lockstep", False, f"{_n(problems['foreign_message'], 'message')} ignored as another run's: the "
                    f"commands' header.frame_id must be sim.run_id (NTZCB_RUN_ID, here {ev.flat.get('sim.run_id')!r})",
                    ev.name)
     if s.get("timeouts"):

@@ -2,19 +2,23 @@
 """A controller written against docs/controller-contract.md only (its rclpy skeleton), with a deliberate fault.
 
 ``--fault``: ``off_by_one`` answers sample k with seq k + 1 (the default); ``never_ready`` never announces
-``controller_ready``; ``none`` keeps the contract (its law commands zero control currents: it joins and
-answers in lockstep, it does not hold the rotor). Used by tests/test_conformance.py.
+``controller_ready``; ``nan`` answers every sample with NaN currents; ``foreign_frame`` answers with another
+``header.frame_id`` than ``NTZCB_RUN_ID``; ``none`` keeps the contract (its law commands zero control
+currents: it joins and answers in lockstep, it does not hold the rotor). Used by tests/test_conformance.py.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from msgs_config.msg import CoilCurrentCommand, FailureEvent, RotorDisplacement
 
@@ -60,6 +64,10 @@ class Controller(Node):
         c.header = s.header  # the sample's stamp and the run's frame_id
         c.seq = s.seq + 1 if self.fault == "off_by_one" else s.seq
         c.i_xb = c.i_yb = c.i_xa = c.i_ya = 0.0  # the law goes here (left currents 0 once left_active is false)
+        if self.fault == "nan":
+            c.i_xb = c.i_yb = c.i_xa = c.i_ya = float("nan")
+        if self.fault == "foreign_frame":
+            c.header.frame_id = "someone-else"
         c.left_active, c.right_active = self.left_active, True
         self.cmd.publish(c)
 
@@ -67,13 +75,20 @@ class Controller(Node):
 def main() -> int:
     own = sys.argv[1:sys.argv.index("--ros-args")] if "--ros-args" in sys.argv else sys.argv[1:]
     fault = own[own.index("--fault") + 1] if "--fault" in own else "off_by_one"
-    rclpy.init(args=sys.argv)
+    # SIGTERM/SIGINT end the loop between two callbacks (rclpy's own handlers would shut the context down
+    # under a callback that is publishing: "publisher's context is invalid", exit code 1)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = Controller(fault)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
