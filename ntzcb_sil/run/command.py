@@ -18,7 +18,7 @@ import numpy as np
 from ntzcb_sil.bag.read import read_bag
 from ntzcb_sil.run import scenario as scen
 from ntzcb_sil.run.domains import parse_domain
-from ntzcb_sil.run.external import controller_argv
+from ntzcb_sil.run.external import checked_controller
 from ntzcb_sil.run.graph import RunResult, default_bag_dir, main_print, run_graph
 from ntzcb_sil.run.interrupt import StopFlag
 from ntzcb_sim_node.core.config import ConfigError
@@ -71,10 +71,7 @@ def _run(args: argparse.Namespace, stop: StopFlag, name: str | None, sets: dict[
     cfg = scen.resolve(sc, sets, args.duration)
     controller = getattr(args, "controller", None)
     if controller is not None:  # a user's controller (docs/controller-contract.md): it must start; its law is its own
-        if getattr(args, "in_process", False):
-            raise ConfigError("--controller", controller, "runs the controller as a process of its own: not with "
-                              "--in-process", "command line")
-        controller = controller_argv(controller)
+        controller = checked_controller(controller, getattr(args, "in_process", False))
     else:
         scen.preflight(cfg, changed=sets)  # before any file or process exists
     if getattr(args, "domain", None) is None and os.environ.get("ROS_DOMAIN_ID", "").strip():

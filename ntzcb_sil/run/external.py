@@ -54,6 +54,16 @@ def controller_argv(command: str | Sequence[str]) -> list[str]:
     return argv
 
 
+def checked_controller(command: str | Sequence[str], in_process: bool = False) -> list[str]:
+    """:func:`controller_argv`, refused with ``in_process`` (a user's controller is a process of its own): the one
+    check of ``run``, ``run_graph`` and ``grade``, before anything runs."""
+    if in_process:
+        text = command if isinstance(command, str) else shlex.join(command)
+        raise ConfigError(OPTION, text, "runs the controller as a process of its own: not with --in-process",
+                          "command line")
+    return controller_argv(command)
+
+
 def controller_env(flat: dict[str, Value], params_path: Path) -> dict[str, str]:
     """The environment variables handed to a user's controller (besides ``ROS_DOMAIN_ID``)."""
     return {ENV_PARAMS_FILE: str(params_path), ENV_RUN_ID: str(flat["sim.run_id"]),

@@ -48,7 +48,7 @@ from msgs_config.msg import FailureEvent
 from ntzcb_sil.bag.recorder import BagRecorder, RecorderNode, RecordStats
 from ntzcb_sil.run.config import RunConfig, validate
 from ntzcb_sil.run.domains import reserve
-from ntzcb_sil.run.external import OPTION, controller_argv, controller_env, process_argv
+from ntzcb_sil.run.external import OPTION, checked_controller, controller_env, process_argv
 from ntzcb_sil.run.interrupt import StopFlag
 from ntzcb_sil.run.scenario import preflight
 from ntzcb_sim_node.core.config import ConfigError, SimParams, Value, nested
@@ -353,10 +353,7 @@ def run_graph(cfg: RunConfig, scenario: str, bag: Path | None, in_process: bool 
     anything exists; its law is not checked for stability.
     """
     if controller is not None:
-        if in_process:
-            raise ConfigError(OPTION, shlex.join(controller), "runs the controller as a process of its own: "
-                              "not with --in-process", "command line")
-        controller = controller_argv(controller)
+        controller = checked_controller(controller, in_process)
     dom = reserve(domain)
     # A domain reserved for the run was empty when reserved: the plant need not wait for others' discovery.
     wait = {"sim.discovery_wait": 0.0} if dom.exclusive and cfg.sim.discovery_wait == DISCOVERY_WAIT else {}
@@ -476,10 +473,9 @@ def _spawn(params_path: Path, logdir: Path, procs: dict[str, subprocess.Popen[by
     env = dict(os.environ)
     cpus = loop_cpus()
     for pkg, exe in EXECUTABLES:
-        argv = [str(Path(get_package_prefix(pkg)) / "lib" / pkg / exe), "--ros-args", "--params-file",
-                str(params_path)]
+        argv = process_argv([str(Path(get_package_prefix(pkg)) / "lib" / pkg / exe)], params_path)
         env_exe = env
-        if exe == "controller" and controller is not None:
+        if exe == "controller" and controller is not None:  # a user's, in place of ours
             argv = process_argv(controller, params_path)
             env_exe = {**env, **controller_env(flat or {}, params_path)}
         log = open(logdir / f"{exe}.log", "wb")

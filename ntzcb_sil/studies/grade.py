@@ -131,13 +131,10 @@ class AxisResult:
                     "predicted_at_measured_peak": None, "max_relative_deviation": None,
                     "peak_relative_deviation": None, "prediction": NO_MODEL}
         rel = np.abs(self.gs - self.predicted) / np.abs(self.predicted)
-        return {"peak": peak, "peak_db": zones.db(peak), "peak_frequency_hz": float(self.f[j]),
-                "zone": zones.sensitivity_zone(peak), "predicted_peak": self.predicted_peak,
-                "predicted_peak_frequency_hz": self.predicted_peak_hz,
+        return {**out, "predicted_peak": self.predicted_peak, "predicted_peak_frequency_hz": self.predicted_peak_hz,
                 "predicted_zone": zones.sensitivity_zone(self.predicted_peak),
                 "predicted_at_measured_peak": float(abs(self.predicted[j])),
-                "max_relative_deviation": float(np.max(rel)), "peak_relative_deviation": float(rel[j]),
-                "max_distortion": float(np.max(self.distortion)), "points": len(self.f), "sweeps": self.stages}
+                "max_relative_deviation": float(np.max(rel)), "peak_relative_deviation": float(rel[j])}
 
 
 # ------------------------------------------------------------------------------------------------ runners
@@ -415,8 +412,9 @@ def grade(scenario: str, sets: dict[str, Any], opts: GradeOptions, out: Path,
                           "command line")
     if external:  # a user's controller: the ros path, the excitation summed in the plant (it knows nothing of it)
         if opts.in_process:
-            raise ConfigError("--in-process", True, "not with --controller (it runs as a process of its own)",
-                              "command line")
+            from ntzcb_sil.run.external import checked_controller
+
+            checked_controller(opts.controller, in_process=True)  # refused: it runs as a process of its own
         opts = replace(opts, path="ros", excite_at="plant")
     cfg = graded_config(scen.resolve(scen.load(scenario), sets))
     law: Law | None = (load_model(opts.model) if opts.model else None) if external else cfg.pid
